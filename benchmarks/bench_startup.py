@@ -1,14 +1,24 @@
-"""Cold start: `flightcheck check` on an empty numba cache, and what each kernel costs to compile.
+"""Cold start: `flightcheck check` on an empty cache, and what each kernel costs to compile.
 
     python benchmarks/bench_startup.py [--repeats 3] [--algorithm default] [--no-check]
 
 Each cold run gets a new, empty ``FLIGHTCHECK_CACHE_DIR`` (as after a fresh install); the warm
-run reuses the last one. For each it prints the process's wall and CPU time (user + system; the
+run reuses the last one. Two kinds of cold run: with the kernels the install compiled ahead of
+time (``planner._kernels``, what a fresh ``pip install`` gives) and, as when the sources were
+edited after the install or there was no C compiler, with that module ignored so that numba
+compiles on first use. For each it prints the process's wall and CPU time (user + system; the
 machine may be shared, and CPU time is disturbed less by other jobs) and when each progress line
-came. Then, in a fresh process on another empty cache, it compiles the kernels a plan needs
-(``planner.warm_up``) and lists the compile time of each, CPU seconds, its own share without
-the kernels it calls; and in a third process loads them from that cache, naming any kernel
-that compiles again (one numba could not cache: every process would pay for it).
+came. Then it times the install's ahead-of-time build (``build_ahead_of_time`` into a temporary
+folder); in a fresh process on another empty cache, with the ahead-of-time module ignored, it
+compiles the kernels a plan needs (``planner.warm_up``) and lists the compile time of each, CPU
+seconds, its own share without the kernels it calls; and in a third process loads them from that
+cache, naming any kernel that compiles again (one numba could not cache: every process would pay
+for it).
+
+Ahead of time (December 2026): the install compiles the 13 kernels with one explicit signature
+with ``numba.pycc`` (15-20 s once, in ``pip install``); a fresh install's first ``check
+paper-case1`` then takes 2.8 s, the same as a warm one, and never imports numba. The history of
+the just-in-time path follows.
 
 Where the cold start went (paper-case1, SCHHO, 2 shared cores; CPU seconds of compilation):
 
@@ -76,6 +86,7 @@ _COMPILE_TIMES = textwrap.dedent("""
 
     event.register("numba:compile", Listener())
     import planner
+    planner._jit_cache._ahead = None  # ignore the kernels compiled at install: time numba's own compilation
     start = time.process_time()
     planner.warm_up(sys.argv[1], parallel=False)  # all in this process, so that the listener sees it
     total = time.process_time() - start
@@ -104,6 +115,21 @@ def _run(cmd: list[str], env: dict) -> tuple[float, float, list[tuple[float, str
     return wall, cpu, lines
 
 
+_JUST_IN_TIME = ("import sys\nfrom planner import _jit_cache\n_jit_cache._ahead = None\n"
+                 "from flightcheck.cli import main\nsys.exit(main(sys.argv[1:]))\n")
+
+_BUILD = textwrap.dedent("""
+    import sys, tempfile, time
+    from planner import _jit_cache
+    with tempfile.TemporaryDirectory() as folder:
+        start, cpu = time.perf_counter(), time.process_time()
+        path = _jit_cache.build_ahead_of_time(folder)
+        print(f"ahead-of-time build ({len(_jit_cache.ahead_of_time_kernels())} kernels, as at install): "
+              f"{time.perf_counter() - start:.1f} s wall, {time.process_time() - cpu:.1f} s CPU of this process, "
+              f"{path.stat().st_size / 1e6:.1f} MB")
+""")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
@@ -113,22 +139,25 @@ def main() -> None:
     base = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     with tempfile.TemporaryDirectory() as tmp:
         if not args.no_check:
-            cold = []
-            for r in range(args.repeats):
-                env = dict(base, FLIGHTCHECK_CACHE_DIR=os.path.join(tmp, f"cache{r}"))
-                cmd = [sys.executable, "-m", "flightcheck", "check", "paper-case1", "--algorithm", args.algorithm,
-                       "--output-dir", os.path.join(tmp, f"out{r}")]
-                cold.append(_run(cmd, env))
-            warm = _run(cmd, env)
-            for name, runs in (("cold", cold), ("warm", [warm])):
-                walls, cpus = [w for w, _, _ in runs], [c for _, c, _ in runs]
-                firsts = [lines[0][0] for _, _, lines in runs if lines]
-                print(f"{name}: wall min {min(walls):.2f} s (range {min(walls):.2f}-{max(walls):.2f}), CPU min "
-                      f"{min(cpus):.2f} s (range {min(cpus):.2f}-{max(cpus):.2f}), first line after "
-                      f"{min(firsts) if firsts else float('nan'):.2f} s")
-            print("progress lines of the last cold run:")
-            for at, text in cold[-1][2]:
-                print(f"  {at:6.2f} s  {text}")
+            check = ["check", "paper-case1", "--algorithm", args.algorithm]
+            for kind, program in (("ahead of time", [sys.executable, "-m", "flightcheck"]),
+                                  ("just in time", [sys.executable, "-c", _JUST_IN_TIME])):
+                cold = []
+                for r in range(args.repeats):
+                    env = dict(base, FLIGHTCHECK_CACHE_DIR=os.path.join(tmp, f"cache-{kind}-{r}"))
+                    cold.append(_run([*program, *check, "--output-dir", os.path.join(tmp, "out")], env))
+                warm = _run([*program, *check, "--output-dir", os.path.join(tmp, "out")], env)
+                for name, runs in ((f"{kind}, cold", cold), (f"{kind}, warm", [warm])):
+                    walls, cpus = [w for w, _, _ in runs], [c for _, c, _ in runs]
+                    firsts = [lines[0][0] for _, _, lines in runs if lines]
+                    print(f"{name}: wall min {min(walls):.2f} s (range {min(walls):.2f}-{max(walls):.2f}), CPU min "
+                          f"{min(cpus):.2f} s (range {min(cpus):.2f}-{max(cpus):.2f}), first line after "
+                          f"{min(firsts) if firsts else float('nan'):.2f} s")
+                print(f"progress lines of the last cold run ({kind}):")
+                for at, text in cold[-1][2]:
+                    print(f"  {at:6.2f} s  {text}")
+        subprocess.run([sys.executable, "-c", _BUILD], env=dict(base, NUMBA_CACHE_DIR=os.path.join(tmp, "build")),
+                       check=True)
         env = dict(base, FLIGHTCHECK_CACHE_DIR=os.path.join(tmp, "kernels"))
         for mode in ("compile", "load"):
             subprocess.run([sys.executable, "-c", _COMPILE_TIMES, args.algorithm, mode], env=env, check=True)

@@ -1,11 +1,22 @@
-"""The planner's numba kernels: plain Python until first compiled, cached in a folder keyed by the sources.
+"""The planner's numba kernels: plain Python until first compiled, compiled at install or cached by source.
 
 A kernel is a plain Python function marked with :func:`kernel`; importing the module that holds
 it does not import numba, so a command that only flies or verifies never pays for numba (about
-0.7 s to import it and load the first kernel). :func:`compiled` builds a kernel's dispatcher on
-first use, and those of the kernels it calls, from the same source: one definition runs either
-as Python or as machine code, with the same operations in the same order, so both give the same
-bits (kernels compiled with ``fastmath`` excepted: those only run compiled).
+0.7 s to import it and load the first kernel). :func:`compiled` gives the machine code of a
+kernel, from one of two places:
+
+- ahead of time: ``pip install`` compiles every kernel with one explicit signature into the
+  extension module ``planner._kernels`` (``setup.py`` calls :func:`build_ahead_of_time`, with
+  numba's ``pycc``). Loading it takes milliseconds and needs neither numba nor a compiler at run
+  time, so a fresh install's first plan does not wait for compilation. The module carries the
+  digest of the sources it was built from and is ignored once they are edited.
+- just in time: otherwise (sources edited since the install, no C compiler at install, kernels
+  without a signature) numba compiles the kernel on first use and caches it in a folder keyed by
+  the sources.
+
+Either way the machine code is built from the same source as the Python function, with the same
+operations in the same order, so Python, ahead-of-time and just-in-time results are the same bits
+(kernels compiled with ``fastmath`` excepted: those only run compiled).
 
 numba keys a cached kernel on its own file only, so a kernel in ``cost.py`` that inlines
 functions from ``constraints.py`` would be loaded stale (and can crash) after an edit or an
@@ -16,6 +27,7 @@ file of the package makes any change start a fresh cache.
 from __future__ import annotations
 
 import hashlib
+import importlib
 import os
 import sys
 import time
@@ -24,8 +36,18 @@ from pathlib import Path
 
 #: Attribute of a kernel function holding ``(signatures, options)`` for ``numba.njit``.
 _MARK = "__kernel__"
-#: The dispatcher of each kernel built so far, by its Python function.
+#: What :func:`compiled` gave for each kernel so far (an ahead-of-time function or a numba
+#: dispatcher), by its Python function.
 _DISPATCHERS: dict = {}
+#: The numba dispatcher of each kernel built so far, by its Python function (see :func:`jit`).
+_JITTED: dict = {}
+#: The modules whose kernels :func:`build_ahead_of_time` compiles at install.
+KERNEL_MODULES = ("planner.terrain", "planner.constraints", "planner.cost", "planner.optimizers.hho",
+                  "planner.optimizers.schho", "planner.optimizers.sca", "planner.optimizers.cmaes")
+#: The extension module ``setup.py`` builds from them.
+AHEAD_OF_TIME_MODULE = "planner._kernels"
+_NOT_LOOKED = object()
+_ahead = _NOT_LOOKED
 #: Seconds each kernel has spent running as Python in this process (see :func:`prefer_compiled`).
 _PYTHON_SECONDS: dict = {}
 #: Seconds of Python work that make loading or compiling a kernel worth it: importing numba and
@@ -100,33 +122,149 @@ def is_kernel(obj) -> bool:
 
 
 def compiled(fn):
+    """The machine code of kernel ``fn``: its ahead-of-time function when installed, else :func:`jit`'s dispatcher."""
+    machine = _DISPATCHERS.get(fn)
+    if machine is None:
+        machine = _DISPATCHERS[fn] = _ahead_of_time_function(fn) or jit(fn)
+    return machine
+
+
+def jit(fn):
     """The numba dispatcher of kernel ``fn``, built (and for explicit signatures compiled or loaded) once.
 
     The kernels that ``fn`` calls by a global name are built first and the dispatcher is made from
     a copy of ``fn`` whose globals see them, so the Python function and its module stay as they are.
     """
-    dispatcher = _DISPATCHERS.get(fn)
+    dispatcher = _JITTED.get(fn)
     if dispatcher is not None:
         return dispatcher
     configure()
     import numba
 
     signatures, options = getattr(fn, _MARK)
+    twin = _twin(fn)
+    jit_options = dict(options, cache=True)
+    dispatcher = _JITTED[fn] = numba.njit(list(signatures), **jit_options)(twin) if signatures else numba.njit(**jit_options)(twin)
+    return dispatcher
+
+
+def _twin(fn):
+    """A copy of kernel ``fn`` whose globals name the numba dispatchers of the kernels it calls."""
     namespace = dict(fn.__globals__)
     for name in fn.__code__.co_names:
         value = namespace.get(name)
         if value is not fn and is_kernel(value):
-            namespace[name] = compiled(value)
+            namespace[name] = jit(value)
     twin = types.FunctionType(fn.__code__, namespace, fn.__name__, fn.__defaults__, fn.__closure__)
     twin.__qualname__, twin.__doc__ = fn.__qualname__, fn.__doc__
-    jit = numba.njit(list(signatures), cache=True, **options) if signatures else numba.njit(cache=True, **options)
-    dispatcher = _DISPATCHERS[fn] = jit(twin)
-    return dispatcher
+    return twin
+
+
+# --------------------------------------------------------------------------- ahead of time
+
+
+def export_name(fn) -> str:
+    """The name of kernel ``fn`` in the ahead-of-time module: ``optimizers_hho___accept`` for ``planner.optimizers.hho._accept``."""
+    return f"{fn.__module__.removeprefix('planner.').replace('.', '_')}__{fn.__name__}"
+
+
+def ahead_of_time_kernels() -> list:
+    """The kernels of :data:`KERNEL_MODULES` that compile ahead of time: those with exactly one signature and no options.
+
+    ``pycc`` compiles one signature per exported name and takes no numba options; a kernel
+    outside this list still compiles just in time.
+    """
+    found = []
+    for module_name in KERNEL_MODULES:
+        for fn in vars(importlib.import_module(module_name)).values():
+            if is_kernel(fn) and fn.__module__ == module_name:
+                signatures, options = getattr(fn, _MARK)
+                if len(signatures) == 1 and not options:
+                    found.append(fn)
+    return found
+
+
+def _sources_marker() -> str:
+    return f"sources_{source_digest()}"
+
+
+def _cpu_marker() -> str:
+    """``cpu_`` and a digest of this host's CPU model and features, as LLVM sees them (llvmlite, about 25 ms)."""
+    import llvmlite.binding as llvm
+
+    described = f"{llvm.get_host_cpu_name()} {llvm.get_host_cpu_features().flatten()}"
+    return f"cpu_{hashlib.sha1(described.encode()).hexdigest()[:16]}"
+
+
+def ahead_of_time_module():
+    """The installed :data:`AHEAD_OF_TIME_MODULE`, or None when absent, built from other sources or for another CPU.
+
+    The module is compiled for the CPU of the host that installed it, as numba compiles on
+    first use, so that both give the same bits; a host whose CPU differs (a cluster node sharing
+    the install) compiles just in time instead.
+    """
+    global _ahead
+    if _ahead is _NOT_LOOKED:
+        try:
+            module = importlib.import_module(AHEAD_OF_TIME_MODULE)
+        except ImportError:
+            module = None
+        fits = module is not None and hasattr(module, _sources_marker()) and hasattr(module, _cpu_marker())
+        _ahead = module if fits else None
+    return _ahead
+
+
+def _ahead_of_time_function(fn):
+    module = ahead_of_time_module()
+    return None if module is None else getattr(module, export_name(fn), None)
+
+
+def build_ahead_of_time(directory, filename: str | None = None) -> Path:
+    """Compile :func:`ahead_of_time_kernels` into the extension module :data:`AHEAD_OF_TIME_MODULE` in ``directory``.
+
+    Called by ``setup.py`` at install; needs numba (with ``numba.pycc``) and a C compiler. The
+    code is for this host's CPU, as numba's own compilation on first use would be: a generic
+    CPU's code loses the fused multiply-adds that ``fastmath`` kernels get, and with them the
+    last bit of some costs. Takes about 15-20 s.
+
+    Parameters
+    ----------
+    directory : path-like
+        Where the module's file goes (the ``planner`` package folder of the install).
+    filename : str, optional
+        Its file name; by default ``_kernels`` with this interpreter's extension suffix.
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+    """
+    from numba.pycc import CC
+
+    cc = CC(AHEAD_OF_TIME_MODULE.rpartition(".")[2])
+    cc.output_dir = str(directory)
+    if filename:
+        cc.output_file = filename
+    cc.verbose = False
+    cc.target_cpu = "host"
+    for fn in ahead_of_time_kernels():
+        (signature,), _ = getattr(fn, _MARK)
+        cc.export(export_name(fn), signature)(_twin(fn))
+
+    def marker():  # its name is what says which sources and CPU the module was built for
+        return 0
+
+    cc.export(_sources_marker(), "int64()")(marker)
+    cc.export(_cpu_marker(), "int64()")(marker)
+    cc.compile()
+    return Path(cc.output_dir) / cc.output_file
 
 
 def is_loaded(fn) -> bool:
-    """Whether kernel ``fn`` has machine code in this process (compiled or loaded from the cache)."""
-    dispatcher = _DISPATCHERS.get(fn)
+    """Whether kernel ``fn`` has machine code in this process (ahead of time, compiled or loaded from the cache)."""
+    if _ahead_of_time_function(fn) is not None:
+        return True
+    dispatcher = _JITTED.get(fn)
     return dispatcher is not None and bool(dispatcher.signatures)
 
 
@@ -192,10 +330,13 @@ def _optimizer_names(algorithm: str) -> tuple:
 def kernels_cached(algorithm: str = "schho") -> bool:
     """Whether :func:`warm_up` for ``algorithm`` will only load kernels (a fraction of a second), not compile.
 
-    Reads the markers that :func:`warm_up` leaves in the cache folder (a pipeline is cached when
-    each of its optimizers is); imports neither numba nor the optimizers. A cache emptied by hand
-    after the markers were written reads as cached.
+    True when the kernels were compiled at install (:func:`ahead_of_time_module`); otherwise reads
+    the markers that :func:`warm_up` leaves in the cache folder (a pipeline is cached when each of
+    its optimizers is). Imports neither numba nor the optimizers. A cache emptied by hand after the
+    markers were written reads as cached.
     """
+    if ahead_of_time_module() is not None:
+        return True
     if algorithm in PIPELINES:
         return all(kernels_cached(name) for name in PIPELINES[algorithm])
     marker = _marker(algorithm)

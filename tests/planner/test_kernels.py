@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -89,7 +91,7 @@ def test_a_small_check_runs_as_python_and_a_large_one_compiled(monkeypatch):
         return real(fn)
 
     monkeypatch.setattr(_jit_cache, "compiled", spy)
-    monkeypatch.setattr(_jit_cache, "is_loaded", lambda fn: False)
+    monkeypatch.setattr(_jit_cache, "is_loaded", lambda fn: False)  # as with no kernels compiled at install
     sc = Scenario.load("paper-case1")
     constraints.check(sc, np.array([sc.start, sc.goal]))
     assert calls == []
@@ -134,6 +136,8 @@ def test_a_kernel_is_its_python_function_until_compiled():
 def test_warm_up_says_once_that_it_compiles(monkeypatch, tmp_path):
     marker = tmp_path / "warm"
     monkeypatch.setattr(_jit_cache, "_marker", lambda algorithm: marker)
+    monkeypatch.setattr(_jit_cache, "ahead_of_time_module", lambda: None)  # as when the sources were edited
+    monkeypatch.setattr(_jit_cache, "_DISPATCHERS", {})
     said = []
     assert not _jit_cache.kernels_cached("pso")
     assert _jit_cache.warm_up("pso", progress=said.append, parallel=False) is True
@@ -144,3 +148,53 @@ def test_warm_up_says_once_that_it_compiles(monkeypatch, tmp_path):
     from planner.cost import population_kernel
 
     assert _jit_cache.is_loaded(population_kernel)
+
+
+# --------------------------------------------------------------------------- ahead of time
+
+
+def test_every_kernel_a_plan_or_a_check_runs_from_python_compiles_at_install():
+    from planner import cost, optimizers
+
+    exported = set(_jit_cache.ahead_of_time_kernels())
+    wanted = {cost.population_kernel, constraints.zone_kernel, constraints._exact_kernel, terrain._heights}
+    for name in optimizers.names():
+        wanted.update(optimizers.get(name).kernels)
+    assert wanted <= exported, sorted(fn.__name__ for fn in wanted - exported)
+    assert len({_jit_cache.export_name(fn) for fn in exported}) == len(exported)
+
+
+def test_the_install_compiled_the_kernels_ahead_of_time():
+    module = _jit_cache.ahead_of_time_module()
+    if module is None:
+        if os.environ.get("CI"):
+            pytest.fail("planner._kernels is missing or stale after `pip install`: see the install's warning")
+        pytest.skip("planner._kernels not built for these sources (edited since `pip install -e .`)")
+    for fn in _jit_cache.ahead_of_time_kernels():
+        assert compiled(fn) is getattr(module, _jit_cache.export_name(fn))
+        assert _jit_cache.is_loaded(fn) and _jit_cache.prefer_compiled(fn)
+    assert _jit_cache.kernels_cached("default")
+
+
+@pytest.mark.parametrize("marker", ["_sources_marker", "_cpu_marker"])
+def test_kernels_built_from_other_sources_or_for_another_cpu_are_not_used(monkeypatch, marker):
+    if _jit_cache.ahead_of_time_module() is None:
+        pytest.skip("planner._kernels not built for these sources")
+    monkeypatch.setattr(_jit_cache, "_ahead", _jit_cache._NOT_LOOKED)
+    monkeypatch.setattr(_jit_cache, marker, lambda: "other_0123456789abcdef")
+    assert _jit_cache.ahead_of_time_module() is None
+    assert _jit_cache._ahead_of_time_function(constraints._exact_kernel) is None
+
+
+@pytest.mark.slow
+def test_ahead_of_time_and_just_in_time_cost_kernels_give_the_same_bits(monkeypatch):
+    from planner.cost import population_kernel
+    from planner.problem import PathProblem
+
+    problem = PathProblem(Scenario.load("paper-case3"))
+    X = np.random.default_rng(4).uniform(problem.lower, problem.upper, (40, problem.lower.size))
+    costs = []
+    for machine in (compiled(population_kernel), _jit_cache.jit(population_kernel)):
+        monkeypatch.setitem(_jit_cache._DISPATCHERS, population_kernel, machine)
+        costs.append(problem.evaluate(X))
+    assert np.isfinite(costs[0]).all() and np.array_equal(costs[0], costs[1])

@@ -294,8 +294,14 @@ def _seed_doc(ss) -> dict:
 
 
 def dependency_versions() -> dict:
-    """Installed versions of the libraries a verdict depends on."""
+    """Installed versions of the libraries a verdict depends on, and where the planner's kernels came from.
+
+    ``kernels`` is ``"ahead of time"`` when they are the ones compiled at install, ``"just in
+    time"`` when numba compiles them (sources edited since the install, another CPU, no compiler).
+    """
     from importlib import metadata
+
+    from planner._jit_cache import ahead_of_time_module
 
     out = {}
     for name in ("numpy", "scipy", "casadi", "jsbsim", "numba"):
@@ -303,6 +309,7 @@ def dependency_versions() -> dict:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             out[name] = None
+    out["kernels"] = "ahead of time" if ahead_of_time_module() is not None else "just in time"
     return out
 
 

@@ -152,14 +152,14 @@ def cross_track_error(points: np.ndarray, reference: np.ndarray, band: int = 60)
     d = np.diff(reference, axis=0)
     dd = np.einsum("ij,ij->i", d, d)
     dd = np.where(dd > 0, dd, 1.0)
-    offsets = np.arange(-band, band + 1)
-    out = np.empty(k)
-    for lo in range(0, k, 512):  # (chunk, band) arrays: fast, and bounded in memory
-        i = np.arange(lo, min(lo + 512, k))
-        seg = np.clip(i[:, None] + offsets, 0, len(a) - 1)
-        w = points[i, None, :] - a[seg]
-        t = np.clip(np.einsum("ijk,ijk->ij", w, d[seg]) / dd[seg], 0.0, 1.0)
-        out[i] = np.linalg.norm(w - t[..., None] * d[seg], axis=2).min(axis=1)
+    out = np.full(k, np.inf)
+    samples = np.arange(k)
+    for offset in range(-band, band + 1):  # one (k, 3) pass per offset: no (k, band, 3) gathers
+        seg = np.clip(samples + offset, 0, len(a) - 1)
+        w = points - a[seg]
+        ds = d[seg]
+        t = np.clip(np.einsum("ij,ij->i", w, ds) / dd[seg], 0.0, 1.0)
+        np.minimum(out, np.linalg.norm(w - t[:, None] * ds, axis=1), out=out)
     return out
 
 

@@ -198,3 +198,12 @@ def test_ahead_of_time_and_just_in_time_cost_kernels_give_the_same_bits(monkeypa
         monkeypatch.setitem(_jit_cache._DISPATCHERS, population_kernel, machine)
         costs.append(problem.evaluate(X))
     assert np.isfinite(costs[0]).all() and np.array_equal(costs[0], costs[1])
+
+
+def test_the_verdict_says_where_the_kernels_came_from(monkeypatch):
+    from flightcheck import pipeline
+
+    monkeypatch.setattr(_jit_cache, "ahead_of_time_module", lambda: None)
+    assert pipeline.dependency_versions()["kernels"] == "just in time"
+    monkeypatch.setattr(_jit_cache, "ahead_of_time_module", lambda: object())
+    assert pipeline.dependency_versions()["kernels"] == "ahead of time"

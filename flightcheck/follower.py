@@ -19,10 +19,11 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from aircraft import quadx
-from flightcheck.control import Gains, cascade
+from flightcheck.control import Gains, outer_parameters, outer_step
 from flightcheck.flight import GOAL_TOLERANCE, Flight, FlightEnd
 from flightcheck.limits import TURBULENCE, FlightLimits, check_turbulence
 from flightcheck.simulator import Simulator, geodetic
+from planner._jit_cache import compiled, prefer_compiled, record_python
 
 __all__ = ["CRASH_AGL", "FollowerMargins", "GUST_TAU", "TURBULENCE_SIGMA", "fly", "geodetic"]
 
@@ -43,6 +44,10 @@ if tuple(TURBULENCE_SIGMA) != TURBULENCE:
 #: them too (JSBSim's own turbulence is a frozen field swept past at the airspeed and all but
 #: vanishes at hover).
 GUST_TAU = (5.0, 2.0)
+#: Seconds :func:`flightcheck.control.outer_step` takes a step as Python (about 4 us): a flight
+#: runs it as Python unless it is compiled already, or the flights of this process so far and
+#: this one would be worth compiling it (:func:`planner._jit_cache.prefer_compiled`).
+PYTHON_STEP_SECONDS = 4e-6
 
 
 @dataclass(frozen=True)
@@ -237,7 +242,8 @@ def fly(
     log_every = _log_every(log_rate, dt_outer)
     t_end = float(trajectory.t[-1] - trajectory.t[0])
     n_outer = int(math.ceil((t_end + settle_time) / dt_outer)) + 1
-    ref = _reference(trajectory, np.arange(n_outer) * dt_outer).tolist()  # lists index faster than arrays
+    reference = _reference(trajectory, np.arange(n_outer) * dt_outer)
+    ref = reference.tolist()  # for the log: lists index faster than arrays
     gx, gy, gz = (float(c) for c in scenario.goal)
     psi_ref = _heading(scenario, trajectory)
     max_speed = env.max_speed * margins.speed_factor
@@ -249,16 +255,22 @@ def fly(
     goal_speed = margins.goal_speed
     mass, max_thrust, max_yaw_rate = quadx.MASS_KG, quadx.MAX_THRUST_N, env.max_yaw_rate
 
+    control = outer_parameters(gains, mass, max_speed, max_up, max_down, max_tilt, max_yaw_rate, max_thrust, dt_outer,
+                               psi_ref)
+    machine = prefer_compiled(outer_step, n_outer * PYTHON_STEP_SECONDS)
+    if machine:
+        outer = compiled(outer_step)
+    else:  # as Python, arrays are read fastest through memoryviews
+        outer, control, reference = outer_step, memoryview(control), memoryview(reference)
+
     wall0 = time.perf_counter()
     sim = Simulator(scenario, trajectory.p[0], psi_ref, dt=dt, substeps=substeps)
     read_state, read_motors, write_commands = sim.read_state, sim.read_motors, sim.write_commands
     terrain_height, set_ground, set_wind, step = sim.terrain_height, sim.set_ground, sim.set_wind, sim.step
     gusts = _Gusts(level, rng, dt_outer)
-    outer = cascade(gains, mass, max_speed, max_up, max_down, max_tilt, max_yaw_rate)
     isfinite, sqrt, cos = math.isfinite, math.sqrt, math.cos
     gusty = gusts.active
     log = []
-    inv_dt = 1.0 / dt_outer
     ix = iy = iz = 0.0  # velocity-error integrals
     pvx = pvy = pvz = math.nan  # the previous step's velocity (none before the first)
     ground = sim.ground0
@@ -272,7 +284,6 @@ def fly(
             ground = h
             set_ground(h)
         agl = z - ground
-        r = ref[k]
 
         # x - x is 0.0 for a finite x and NaN for an infinite or NaN one: the sum is 0.0 exactly when
         # isfinite(x), isfinite(y), isfinite(z) and isfinite(vx + vy + vz) all hold, without four calls
@@ -281,7 +292,7 @@ def fly(
         speed = sqrt(vx ** 2 + vy ** 2 + vz ** 2) if finite else math.inf
         logged = k % log_every == 0 or not finite or agl < CRASH_AGL
         if logged:
-            log.append(_sample(t, state, agl, h, r, finite, read_motors()))
+            log.append(_sample(t, state, agl, h, ref[k], finite, read_motors()))
         if not finite or abs(cos(phi) * cos(theta)) < diverged_cos_tilt or speed > diverged_speed:
             end = FlightEnd.DIVERGED
             message = f"diverged at t = {t:.1f} s near ({x:.1f}, {y:.1f}, {z:.1f}): speed {speed:.1f} m/s"
@@ -295,23 +306,13 @@ def fly(
             end = FlightEnd.GOAL
             message = f"reached the goal at t = {t:.1f} s, {sqrt((x - gx) ** 2 + (y - gy) ** 2 + (z - gz) ** 2):.2f} m from it"
             if not logged:
-                log.append(_sample(t, state, agl, h, r, finite, read_motors()))
+                log.append(_sample(t, state, agl, h, ref[k], finite, read_motors()))
             break
 
-        if k:  # the velocity error's rate, from the measured acceleration
-            dvx, dvy, dvz = (pvx - vx) * inv_dt, (pvy - vy) * inv_dt, (pvz - vz) * inv_dt
-        else:
-            dvx = dvy = dvz = 0.0
+        roll, pitch, yaw_rate, collective, ix, iy, iz = outer(control, reference, k, x, y, z, vx, vy, vz, psi, ix, iy,
+                                                              iz, pvx, pvy, pvz)
         pvx, pvy, pvz = vx, vy, vz
-        px, py, pz, rvx, rvy, rvz, rax, ray, raz = r
-        roll, pitch, yaw_rate, thrust, limited, ex, ey, ez = outer(
-            px, py, pz, rvx, rvy, rvz, rax, ray, raz, x, y, z, vx, vy, vz, ix, iy, iz, dvx, dvy, dvz, psi, psi_ref)
-        collective = thrust / max_thrust
-        if not (limited or collective >= 1.0):  # anti-windup: integrate only while the command can be followed
-            ix += ex * dt_outer
-            iy += ey * dt_outer
-            iz += ez * dt_outer
-        write_commands(roll, pitch, yaw_rate, 0.0 if 0.0 > collective else 1.0 if 1.0 < collective else collective)
+        write_commands(roll, pitch, yaw_rate, collective)
         if gusty or k == 0:  # a steady wind needs writing once
             gust = gusts.step()
             set_wind(wind[0] + gust[0], wind[1] + gust[1], wind[2] + gust[2])
@@ -320,6 +321,8 @@ def fly(
         gd = math.sqrt((x - gx) ** 2 + (y - gy) ** 2 + (z - gz) ** 2)
         message = f"still {gd:.1f} m from the goal {settle_time:g} s after the trajectory's end (t = {t:.1f} s)"
 
+    if not machine:
+        record_python(outer_step, (k + 1) * PYTHON_STEP_SECONDS)
     data = np.array(log, dtype=float)
     return Flight(
         t=data[:, 0], p=data[:, 1:4], v=data[:, 4:7], attitude=data[:, 7:10], agl=data[:, 10], terrain=data[:, 11],

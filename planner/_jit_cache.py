@@ -43,7 +43,11 @@ _DISPATCHERS: dict = {}
 _JITTED: dict = {}
 #: The modules whose kernels :func:`build_ahead_of_time` compiles at install.
 KERNEL_MODULES = ("planner.terrain", "planner.constraints", "planner.cost", "planner.optimizers.hho",
-                  "planner.optimizers.schho", "planner.optimizers.sca", "planner.optimizers.cmaes")
+                  "planner.optimizers.schho", "planner.optimizers.sca", "planner.optimizers.cmaes",
+                  "flightcheck.control")
+#: Source files outside ``planner/`` that hold kernels (paths from the folder holding ``planner/``),
+#: hashed into :func:`source_digest` with the planner's own.
+_KERNEL_FILES_OUTSIDE = ("flightcheck/control.py",)
 #: The extension module ``setup.py`` builds from them.
 AHEAD_OF_TIME_MODULE = "planner._kernels"
 _NOT_LOOKED = object()
@@ -79,14 +83,17 @@ def configure() -> None:
 
 
 def source_digest() -> str:
-    """Hash of every source file of the planner package, 16 hex digits."""
+    """Hash of every source file of the planner package and of :data:`_KERNEL_FILES_OUTSIDE`, 16 hex digits."""
     global _digest
     if _digest is None:
         here = Path(__file__).parent
         digest = hashlib.sha1()
-        for path in sorted(here.rglob("*.py")):
-            digest.update(path.relative_to(here).as_posix().encode())
-            digest.update(path.read_bytes())
+        for path in [*sorted(here.rglob("*.py")), *(here.parent / name for name in _KERNEL_FILES_OUTSIDE)]:
+            digest.update(path.relative_to(here.parent).as_posix().encode())
+            try:
+                digest.update(path.read_bytes())
+            except FileNotFoundError:  # the planner installed without flightcheck
+                pass
         _digest = digest.hexdigest()[:16]
     return _digest
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner._jit_cache import kernel
+from planner.terrain import bilinear
 
 G = 9.80665  # m/s², standard gravity
 
@@ -47,14 +48,15 @@ class Gains:
 #: The values of :func:`outer_step`'s parameter array, in order (:func:`outer_parameters`).
 OUTER_PARAMETERS = ("pos_xy", "pos_z", "vel_xy_p", "vel_xy_i", "vel_xy_d", "vel_z_p", "vel_z_i", "yaw_p",
                     "integral_limit", "tan_tilt", "mass", "max_speed", "max_up", "max_down", "max_yaw_rate",
-                    "max_thrust", "dt", "inv_dt", "psi_ref")
+                    "max_thrust", "dt", "inv_dt", "psi_ref", "x_min", "x_max", "y_min", "y_max", "inv_cell")
 (_POS_XY, _POS_Z, _VEL_XY_P, _VEL_XY_I, _VEL_XY_D, _VEL_Z_P, _VEL_Z_I, _YAW_P, _INTEGRAL_LIMIT, _TAN_TILT, _MASS,
- _MAX_SPEED, _MAX_UP, _MAX_DOWN, _MAX_YAW_RATE, _MAX_THRUST, _DT, _INV_DT, _PSI_REF) = range(len(OUTER_PARAMETERS))
+ _MAX_SPEED, _MAX_UP, _MAX_DOWN, _MAX_YAW_RATE, _MAX_THRUST, _DT, _INV_DT, _PSI_REF, _X_MIN, _X_MAX, _Y_MIN, _Y_MAX,
+ _INV_CELL) = range(len(OUTER_PARAMETERS))
 
 
 def outer_parameters(gains: Gains, mass: float, max_speed: float, max_up: float, max_down: float, max_tilt: float,
-                     max_yaw_rate: float, max_thrust: float, dt: float, psi_ref: float) -> np.ndarray:
-    """The parameter array of :func:`outer_step` for one vehicle, its limits and its loop, shape (19,).
+                     max_yaw_rate: float, max_thrust: float, dt: float, psi_ref: float, terrain) -> np.ndarray:
+    """The parameter array of :func:`outer_step` for one vehicle, its limits, its loop and its terrain, shape (24,).
 
     Parameters
     ----------
@@ -73,20 +75,27 @@ def outer_parameters(gains: Gains, mass: float, max_speed: float, max_up: float,
         Outer-loop step, s.
     psi_ref : float
         Heading to hold, rad from north, clockwise.
+    terrain : planner.terrain.Terrain
+        The grid whose ``elevation`` goes to :func:`outer_step` with these parameters.
     """
+    x_min, x_max, y_min, y_max = terrain.extent
     values = {"tan_tilt": math.tan(max_tilt), "mass": mass, "max_speed": max_speed, "max_up": max_up,
               "max_down": max_down, "max_yaw_rate": max_yaw_rate, "max_thrust": max_thrust, "dt": dt,
-              "inv_dt": 1.0 / dt, "psi_ref": psi_ref}
+              "inv_dt": 1.0 / dt, "psi_ref": psi_ref, "x_min": x_min, "x_max": x_max, "y_min": y_min,
+              "y_max": y_max, "inv_cell": 1.0 / terrain.cell_size}
     return np.array([values[name] if name in values else getattr(gains, name) for name in OUTER_PARAMETERS])
 
 
-@kernel("UniTuple(float64, 7)(Array(float64, 1, 'C', readonly=True), Array(float64, 2, 'C', readonly=True), int64, "
-        "float64, float64, float64, float64, float64, float64, float64, float64, float64, float64, float64, float64, "
-        "float64)")
-def outer_step(c, ref, k, x, y, z, vx, vy, vz, psi, ix, iy, iz, pvx, pvy, pvz):
-    """One step of the outer loop: attitude and collective commands, and the velocity-error integrals after it.
+@kernel("UniTuple(float64, 9)(Array(float64, 1, 'C', readonly=True), Array(float64, 2, 'C', readonly=True), "
+        "Array(float64, 2, 'C', readonly=True), int64, float64, float64, float64, float64, float64, float64, float64, "
+        "float64, float64, float64, float64, float64, float64)")
+def outer_step(c, ref, elev, k, x, y, z, vx, vy, vz, psi, ix, iy, iz, pvx, pvy, pvz):
+    """One step of the outer loop: the terrain under the vehicle, its speed, the commands and the integrals after them.
 
-    The stages, in order:
+    First the terrain height at ``(x, y)`` (:func:`planner.terrain.bilinear` at the grid
+    coordinates ``(x - x_min) / cell``, NaN off the map) and the speed (inf when the position
+    or the velocity is not finite), which the follower checks; then the controller's stages, in
+    order:
 
     1. velocity set-point: position P with the trajectory's velocity as feed-forward, the
        horizontal part scaled down to ``max_speed``, the vertical one clamped to
@@ -109,6 +118,8 @@ def outer_step(c, ref, k, x, y, z, vx, vy, vz, psi, ix, iy, iz, pvx, pvy, pvz):
         :func:`outer_parameters`.
     ref : ndarray, shape (n, 9)
         Reference position (m), velocity (m/s) and acceleration (m/s²) at each outer step, ENU.
+    elev : ndarray, shape (ny, nx)
+        The terrain's elevation grid, m.
     k : int
         The step.
     x, y, z, vx, vy, vz : float
@@ -122,9 +133,9 @@ def outer_step(c, ref, k, x, y, z, vx, vy, vz, psi, ix, iy, iz, pvx, pvy, pvz):
 
     Returns
     -------
-    tuple of 7 floats
-        ``(roll, pitch, yaw_rate, collective, ix, iy, iz)``: rad, rad, rad/s, -, and the
-        integrals after the step, m.
+    tuple of 9 floats
+        ``(terrain, speed, roll, pitch, yaw_rate, collective, ix, iy, iz)``: m, m/s, rad, rad,
+        rad/s, -, and the integrals after the step, m.
 
     Notes
     -----
@@ -133,6 +144,14 @@ def outer_step(c, ref, k, x, y, z, vx, vy, vz, psi, ix, iy, iz, pvx, pvy, pvz):
     Python and compiled. Every ``min``/``max`` is a conditional (``b if b > a else a`` is
     ``max(a, b)``, NaN included): a builtin call costs more than the comparison as Python.
     """
+    if c[_X_MIN] <= x <= c[_X_MAX] and c[_Y_MIN] <= y <= c[_Y_MAX]:
+        terrain = bilinear((x - c[_X_MIN]) * c[_INV_CELL], (y - c[_Y_MIN]) * c[_INV_CELL], elev)
+    else:
+        terrain = math.nan
+    # x - x is 0.0 for a finite x and NaN for an infinite or NaN one: the sum is 0.0 exactly when
+    # the position and the velocity's sum are finite, without six calls
+    s = vx + vy + vz
+    speed = math.sqrt(vx * vx + vy * vy + vz * vz) if (x - x) + (y - y) + (z - z) + (s - s) == 0.0 else math.inf
     lim = c[_INTEGRAL_LIMIT]
     max_speed, max_up, max_down, max_yaw_rate = c[_MAX_SPEED], c[_MAX_UP], c[_MAX_DOWN], c[_MAX_YAW_RATE]
     sx = ref[k, 3] + c[_POS_XY] * (ref[k, 0] - x)
@@ -192,4 +211,4 @@ def outer_step(c, ref, k, x, y, z, vx, vy, vz, psi, ix, iy, iz, pvx, pvy, pvz):
         iy += ey * dt
         iz += ez * dt
     collective = 0.0 if 0.0 > collective else 1.0 if 1.0 < collective else collective
-    return roll, pitch, rate, collective, ix, iy, iz
+    return terrain, speed, roll, pitch, rate, collective, ix, iy, iz

@@ -22,7 +22,7 @@ from aircraft import quadx
 from flightcheck.control import Gains, outer_parameters, outer_step
 from flightcheck.flight import GOAL_TOLERANCE, Flight, FlightEnd
 from flightcheck.limits import TURBULENCE, FlightLimits, check_turbulence
-from flightcheck.simulator import Simulator, geodetic
+from flightcheck.simulator import Simulator, geodetic, logged_power
 from planner._jit_cache import compiled, prefer_compiled, record_python
 
 __all__ = ["CRASH_AGL", "FollowerMargins", "GUST_TAU", "TURBULENCE_SIGMA", "fly", "geodetic"]
@@ -243,7 +243,6 @@ def fly(
     t_end = float(trajectory.t[-1] - trajectory.t[0])
     n_outer = int(math.ceil((t_end + settle_time) / dt_outer)) + 1
     reference = _reference(trajectory, np.arange(n_outer) * dt_outer)
-    ref = reference.tolist()  # for the log: lists index faster than arrays
     gx, gy, gz = (float(c) for c in scenario.goal)
     psi_ref = _heading(scenario, trajectory)
     max_speed = env.max_speed * margins.speed_factor
@@ -256,19 +255,20 @@ def fly(
     mass, max_thrust, max_yaw_rate = quadx.MASS_KG, quadx.MAX_THRUST_N, env.max_yaw_rate
 
     control = outer_parameters(gains, mass, max_speed, max_up, max_down, max_tilt, max_yaw_rate, max_thrust, dt_outer,
-                               psi_ref)
+                               psi_ref, scenario.terrain)
+    elev = np.ascontiguousarray(scenario.terrain.elevation, dtype=np.float64)  # the compiled step trusts its types
     machine = prefer_compiled(outer_step, n_outer * PYTHON_STEP_SECONDS)
     if machine:
-        outer = compiled(outer_step)
+        outer, ref = compiled(outer_step), reference
     else:  # as Python, arrays are read fastest through memoryviews
-        outer, control, reference = outer_step, memoryview(control), memoryview(reference)
+        outer, control, ref, elev = outer_step, memoryview(control), memoryview(reference), memoryview(elev)
 
     wall0 = time.perf_counter()
     sim = Simulator(scenario, trajectory.p[0], psi_ref, dt=dt, substeps=substeps)
-    read_state, read_motors, write_commands = sim.read_state, sim.read_motors, sim.write_commands
-    terrain_height, set_ground, set_wind, step = sim.terrain_height, sim.set_ground, sim.set_wind, sim.step
+    read_state, read_motors = sim.read_state, sim.read_motors
+    set_ground, set_wind, step = sim.set_ground, sim.set_wind, sim.step
     gusts = _Gusts(level, rng, dt_outer)
-    isfinite, sqrt, cos = math.isfinite, math.sqrt, math.cos
+    isfinite, sqrt, cos, INF = math.isfinite, math.sqrt, math.cos, math.inf
     gusty = gusts.active
     log = []
     ix = iy = iz = 0.0  # velocity-error integrals
@@ -279,20 +279,16 @@ def fly(
         t = k * dt_outer
         state = read_state()
         x, y, z, vx, vy, vz, phi, theta, psi = state
-        h = terrain_height(x, y)
+        h, speed, roll, pitch, yaw_rate, collective, ix, iy, iz = outer(control, ref, elev, k, x, y, z, vx, vy, vz, psi,
+                                                                        ix, iy, iz, pvx, pvy, pvz)
         if isfinite(h):  # off the map the ground stays where it was last seen
             ground = h
             set_ground(h)
         agl = z - ground
-
-        # x - x is 0.0 for a finite x and NaN for an infinite or NaN one: the sum is 0.0 exactly when
-        # isfinite(x), isfinite(y), isfinite(z) and isfinite(vx + vy + vz) all hold, without four calls
-        s = vx + vy + vz
-        finite = (x - x) + (y - y) + (z - z) + (s - s) == 0.0
-        speed = sqrt(vx ** 2 + vy ** 2 + vz ** 2) if finite else math.inf
+        finite = speed != INF
         logged = k % log_every == 0 or not finite or agl < CRASH_AGL
-        if logged:
-            log.append(_sample(t, state, agl, h, ref[k], finite, read_motors()))
+        if logged:  # the raw row: power and tracking error are worked out for all rows at the end
+            log.append((k, *state, agl, h, *read_motors()))
         if not finite or abs(cos(phi) * cos(theta)) < diverged_cos_tilt or speed > diverged_speed:
             end = FlightEnd.DIVERGED
             message = f"diverged at t = {t:.1f} s near ({x:.1f}, {y:.1f}, {z:.1f}): speed {speed:.1f} m/s"
@@ -306,17 +302,14 @@ def fly(
             end = FlightEnd.GOAL
             message = f"reached the goal at t = {t:.1f} s, {sqrt((x - gx) ** 2 + (y - gy) ** 2 + (z - gz) ** 2):.2f} m from it"
             if not logged:
-                log.append(_sample(t, state, agl, h, ref[k], finite, read_motors()))
+                log.append((k, *state, agl, h, *read_motors()))
             break
 
-        roll, pitch, yaw_rate, collective, ix, iy, iz = outer(control, reference, k, x, y, z, vx, vy, vz, psi, ix, iy,
-                                                              iz, pvx, pvy, pvz)
         pvx, pvy, pvz = vx, vy, vz
-        write_commands(roll, pitch, yaw_rate, collective)
         if gusty or k == 0:  # a steady wind needs writing once
             gust = gusts.step()
             set_wind(wind[0] + gust[0], wind[1] + gust[1], wind[2] + gust[2])
-        step()
+        step(roll, pitch, yaw_rate, collective)
     else:
         gd = math.sqrt((x - gx) ** 2 + (y - gy) ** 2 + (z - gz) ** 2)
         message = f"still {gd:.1f} m from the goal {settle_time:g} s after the trajectory's end (t = {t:.1f} s)"
@@ -324,15 +317,17 @@ def fly(
     if not machine:
         record_python(outer_step, (k + 1) * PYTHON_STEP_SECONDS)
     data = np.array(log, dtype=float)
+    steps = data[:, 0].astype(np.int64)
+    p, v = data[:, 1:4], data[:, 4:7]
+    r = reference[steps, :3]
+    with np.errstate(invalid="ignore"):  # a diverged state's inf - inf is why it is not finite
+        s = v[:, 0] + v[:, 1] + v[:, 2]
+        finite = (p[:, 0] - p[:, 0]) + (p[:, 1] - p[:, 1]) + (p[:, 2] - p[:, 2]) + (s - s) == 0.0
+        error = np.sqrt((p[:, 0] - r[:, 0]) ** 2 + (p[:, 1] - r[:, 1]) ** 2 + (p[:, 2] - r[:, 2]) ** 2)
     return Flight(
-        t=data[:, 0], p=data[:, 1:4], v=data[:, 4:7], attitude=data[:, 7:10], agl=data[:, 10], terrain=data[:, 11],
-        motors=data[:, 12:16], reference=data[:, 16:19], tracking_error=data[:, 19], power=data[:, 20],
-        end=end, message=message, wall_time=time.perf_counter() - wall0,
+        t=steps * dt_outer, p=p, v=v, attitude=data[:, 7:10], agl=data[:, 10], terrain=data[:, 11],
+        motors=data[:, 12:16], reference=r, tracking_error=np.where(finite, error, np.nan),
+        power=logged_power(data[:, 12:]), end=end, message=message, wall_time=time.perf_counter() - wall0,
     )
 
 
-def _sample(t, state, agl, h, r, finite, motors) -> tuple:
-    """One row of the log, in the order of :data:`flightcheck.flight.COLUMNS`."""
-    x, y, z = state[0], state[1], state[2]
-    err = math.sqrt((x - r[0]) ** 2 + (y - r[1]) ** 2 + (z - r[2]) ** 2) if finite else math.nan
-    return (t, *state, agl, h, *motors[:4], r[0], r[1], r[2], err, motors[4])

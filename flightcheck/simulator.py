@@ -79,19 +79,17 @@ class Simulator:
     read_state : callable () -> tuple of 9 floats
         ``(x, y, z, vx, vy, vz, roll, pitch, yaw)``: ENU position (m) and velocity (m/s), and
         JSBSim's Euler angles (rad; yaw = ``psi``, from north, clockwise).
-    read_motors : callable () -> tuple of 5 floats
-        The four motor commands (0..1, PX4 numbering) and the electrical power of all four, W.
-    write_commands : callable (roll, pitch, yaw_rate, collective) -> None
-        Attitude-loop inputs: rad, rad, rad/s (``d psi / dt``), fraction of
-        :data:`aircraft.quadx.MAX_THRUST_N`.
+    read_motors : callable () -> tuple of 12 floats
+        The four motor commands (0..1, PX4 numbering), their currents (A) and their speeds (rpm):
+        :func:`logged_power` turns the last eight of many rows into power, after the flight.
     set_wind : callable (east, north, up) -> None
         Wind, m/s, ENU; it blows towards ``(east, north, up)``.
     set_ground : callable (h) -> None
         Height of the ground plane under the vehicle, m; takes effect on the next JSBSim step.
-    terrain_height : callable (x, y) -> float
-        The scenario's terrain height at ``(x, y)``, m; NaN off the map.
-    step : callable () -> None
-        Advance ``substeps`` JSBSim steps.
+    step : callable (roll, pitch, yaw_rate, collective) -> None
+        Write the attitude loops' inputs (rad, rad, rad/s (``d psi / dt``), fraction of
+        :data:`aircraft.quadx.MAX_THRUST_N`), then advance ``substeps`` JSBSim steps: one
+        call an outer step.
 
     Notes
     -----
@@ -104,7 +102,6 @@ class Simulator:
     def __init__(self, scenario, start, heading: float, *, dt: float = 1 / 200, substeps: int = 4):
         x0, y0, z0 = (float(c) for c in start)
         self.dt_outer = substeps * dt
-        self.terrain_height = _height_lookup(scenario.terrain)
         self.ground0 = scenario.terrain.height_at(x0, y0)
         fdm = self.fdm = quadx.load(dt)
         lat, lon = start_latlon(scenario, x0, y0)
@@ -128,27 +125,17 @@ class Simulator:
                     get_ve() * FT, get_vn() * FT, -get_vd() * FT, get_phi(), get_theta(), get_psi())
 
         get_m1, get_m2, get_m3, get_m4 = (node(name).get_double_value for name in quadx.MOTOR_CMDS)
-        # electrical power from each motor's current and speed (aircraft.power: calibrated to bench data)
         (a1, a2, a3, a4), (r1, r2, r3, r4) = (
             tuple(node(f"propulsion/engine[{i}]/{name}").get_double_value for i in range(4))
             for name in ("current-amperes", "propeller-rpm"))
-        motor_power = power.motor_power_w
 
         def read_motors():
-            return (get_m1(), get_m2(), get_m3(), get_m4(),
-                    motor_power(a1(), r1()) + motor_power(a2(), r2())
-                    + motor_power(a3(), r3()) + motor_power(a4(), r4()))
+            return get_m1(), get_m2(), get_m3(), get_m4(), a1(), a2(), a3(), a4(), r1(), r2(), r3(), r4()
 
         set_roll = node(quadx.ROLL_CMD).set_double_value
         set_pitch = node(quadx.PITCH_CMD).set_double_value
         set_yaw = node(quadx.YAW_RATE_CMD).set_double_value
         set_coll = node(quadx.COLLECTIVE_CMD).set_double_value
-
-        def write_commands(roll, pitch, yaw_rate, collective):
-            set_roll(roll)
-            set_pitch(pitch)
-            set_yaw(yaw_rate)
-            set_coll(collective)
 
         set_wn = node("atmosphere/wind-north-fps").set_double_value
         set_we = node("atmosphere/wind-east-fps").set_double_value
@@ -167,49 +154,31 @@ class Simulator:
         run = fdm.run
         steps = range(substeps)
 
-        def step():
+        def step(roll, pitch, yaw_rate, collective):
+            set_roll(roll)
+            set_pitch(pitch)
+            set_yaw(yaw_rate)
+            set_coll(collective)
             for _ in steps:
                 run()
 
-        self.read_state, self.read_motors, self.write_commands = read_state, read_motors, write_commands
-        self.set_wind, self.set_ground, self.step = set_wind, set_ground, step
+        self.read_state, self.read_motors, self.set_wind, self.set_ground, self.step = (
+            read_state, read_motors, set_wind, set_ground, step)
 
 
-def _height_lookup(terrain):
-    """``(x, y) -> height`` (m, NaN off the map) of ``terrain``, for one point at a time.
+def logged_power(motors):
+    """Electrical power of all four motors, W, from :attr:`Simulator.read_motors` rows.
 
-    :func:`planner.terrain.bilinear` written out for one grid, in plain Python (flying needs no
-    numba): the same clamps, cell and arithmetic in the same order, so the same bits
-    (tests/flightcheck/test_fly_startup.py checks it), with the grid's
-    sizes bound once and its elements read from a flat memoryview as Python floats: called
-    every outer step, this costs a fifth of calling ``bilinear`` on the grid.
+    Parameters
+    ----------
+    motors : ndarray, shape (n, 12)
+        Rows of :attr:`Simulator.read_motors`.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The sum of :func:`aircraft.power.motor_power_w` over the four motors, in motor order.
     """
-    x_min, x_max, y_min, y_max = terrain.extent
-    org_x, org_y = terrain.origin
-    # times 1/cell rather than Terrain.height_at's divide by cell: the same rounding as the
-    # flights recorded before (tests/flightcheck/golden), which a divide would change in the last bit
-    inv_cell = 1.0 / terrain.cell_size
-    ny, nx = terrain.shape
-    u_max, v_max, j_max, i_max = nx - 1.0, ny - 1.0, nx - 2, ny - 2
-    z = memoryview(terrain.elevation).cast("B").cast("d")  # row-major, element [i, j] at i * nx + j
-
-    def height(x, y):
-        if not (x_min <= x <= x_max and y_min <= y <= y_max):
-            return math.nan
-        u = (x - org_x) * inv_cell
-        v = (y - org_y) * inv_cell
-        # min(max(u, 0.0), nx - 1.0) and the cell's min(int(u), nx - 2), without the calls
-        u = 0.0 if 0.0 > u else u
-        u = u_max if u_max < u else u
-        v = 0.0 if 0.0 > v else v
-        v = v_max if v_max < v else v
-        j = int(u)
-        j = j_max if j_max < j else j
-        i = int(v)
-        i = i_max if i_max < i else i
-        fu = u - j
-        fv = v - i
-        k = i * nx + j
-        return (z[k] * (1 - fu) + z[k + 1] * fu) * (1 - fv) + (z[k + nx] * (1 - fu) + z[k + nx + 1] * fu) * fv
-
-    return height
+    p = power.motor_power_w
+    return (p(motors[:, 4], motors[:, 8]) + p(motors[:, 5], motors[:, 9]) + p(motors[:, 6], motors[:, 10])
+            + p(motors[:, 7], motors[:, 11]))

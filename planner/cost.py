@@ -196,11 +196,15 @@ def evaluate_population(world: KernelWorld, P: np.ndarray, ends: np.ndarray | No
     (cost, terms, violations) : ndarrays of shapes (pop,), (pop, 3), (pop, N_CONSTRAINTS)
         Empty (no rows) where not asked for.
     """
+    # the kernels compiled at install take these types on trust (numba's just-in-time ones checked them)
+    P = np.ascontiguousarray(P, dtype=np.float64)
+    if P.ndim != 3 or P.shape[2] != 3:
+        raise ValueError(f"P must have shape (pop, q, 3), got {P.shape}")
     pop = P.shape[0]
     out_cost = np.empty(pop) if cost else _NO_COST
     out_terms = np.empty((pop, 3)) if terms else _NO_TERMS
     out_violations = np.empty((pop, N_CONSTRAINTS)) if violations else _NO_VIOLATIONS
-    ends = _NO_ENDS if ends is None else ends
+    ends = _NO_ENDS if ends is None else np.ascontiguousarray(ends, dtype=np.float64).reshape(-1, 3)
     zone = _NO_ZONES
     if world.zone_info.shape[0] and (cost or violations):
         inside = np.empty(pop)

@@ -118,14 +118,14 @@ def test_hover_power_is_realistic():
 
 
 def test_the_simulator_logs_this_power(tmp_path, monkeypatch):
-    from flightcheck.simulator import Simulator
+    from flightcheck.simulator import Simulator, logged_power
     from tests.flightcheck.helpers import flat_world
 
     monkeypatch.chdir(tmp_path)
     sc = flat_world()
     sim = Simulator(sc, sc.start, 0.0)
-    sim.write_commands(0.0, 0.0, 0.0, quadx.HOVER_COLLECTIVE)
     for _ in range(10):
-        sim.step()
-    assert sim.read_motors()[4] == pytest.approx(power.power_w(sim.fdm), rel=1e-12)
-    assert 200.0 <= sim.read_motors()[4] <= 280.0
+        sim.step(0.0, 0.0, 0.0, quadx.HOVER_COLLECTIVE)
+    logged = logged_power(np.array([sim.read_motors()]))[0]
+    assert logged == pytest.approx(power.power_w(sim.fdm), rel=1e-12)
+    assert 200.0 <= logged <= 280.0

@@ -46,18 +46,24 @@ def test_flying_and_its_verdict_import_neither_numba_nor_casadi_nor_the_optimize
 
 
 @pytest.mark.parametrize("case", ["paper-case1", "paper-case3"])
-def test_the_followers_terrain_lookup_is_bilinear_bit_for_bit(case):
-    from flightcheck.simulator import _height_lookup
+def test_the_followers_terrain_lookup_is_bilinear_bit_for_bit_as_python_and_compiled(case):
+    from flightcheck.control import Gains, outer_parameters, outer_step
+    from planner._jit_cache import compiled
 
     ter = Scenario.load(case).terrain
-    lookup = _height_lookup(ter)
+    c = outer_parameters(Gains(), 1.5, 12.0, 3.0, 2.0, 0.6, 1.0, 40.0, 0.02, 0.3, ter)
+    ref = np.zeros((2, 9))
     x0, x1, y0, y1 = ter.extent
     rng = np.random.default_rng(2)
     xs = np.concatenate([rng.uniform(x0 - 5, x1 + 5, 4000), [x0, x1, x0, x1], np.full(50, x1)])
     ys = np.concatenate([rng.uniform(y0 - 5, y1 + 5, 4000), [y0, y1, y1, y0], rng.uniform(y0, y1, 50)])
     inv = 1.0 / ter.cell_size
+    machine = compiled(outer_step)
+    as_python = [memoryview(a) for a in (c, ref, ter.elevation)]
     for x, y in zip(xs.tolist(), ys.tolist()):
         want = (bilinear((x - ter.origin[0]) * inv, (y - ter.origin[1]) * inv, ter.elevation)
                 if x0 <= x <= x1 and y0 <= y <= y1 else math.nan)
-        got = lookup(x, y)
-        assert got == want or (math.isnan(got) and math.isnan(want)), (x, y)
+        state = (x, y, 50.0, 1.0, -2.0, 0.5, 0.1, 0.0, 0.0, 0.0, 0.9, -1.9, 0.4)
+        got = machine(c, ref, ter.elevation, 1, *state)
+        assert np.array_equal(got, outer_step(*as_python, 1, *state), equal_nan=True)  # the commands too: the same bits
+        assert got[0] == want or (math.isnan(got[0]) and math.isnan(want)), (x, y)

@@ -58,6 +58,22 @@ def test_same_seed_gives_an_identical_log_and_gusts_change_it(tmp_path, monkeypa
         fly(sc, traj, rng=5, seed=5)
 
 
+def test_the_outer_loop_as_python_flies_the_same_bits_as_compiled(tmp_path, monkeypatch):
+    from flightcheck import follower
+    from planner import _jit_cache
+
+    monkeypatch.chdir(tmp_path)
+    sc = flat_world()
+    traj = min_jerk(sc.start, (200.0, 520.0, 55.0), 15.0)
+    compiled_flight = fly(sc, traj, turbulence="moderate", rng=5, settle_time=2)
+    monkeypatch.setattr(follower, "prefer_compiled", lambda fn, python_seconds=0.0: False)
+    seconds = _jit_cache._PYTHON_SECONDS.get(follower.outer_step, 0.0)
+    python_flight = fly(sc, traj, turbulence="moderate", rng=5, settle_time=2)
+    for name in ("t", "p", "v", "attitude", "motors", "power", "tracking_error"):
+        np.testing.assert_array_equal(getattr(compiled_flight, name), getattr(python_flight, name))
+    assert _jit_cache._PYTHON_SECONDS[follower.outer_step] > seconds  # counted towards compiling it
+
+
 def test_steady_wind_pushes_the_vehicle_downwind_before_the_loop_catches_it(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     sc = flat_world(goal=(100.0, 500.0, 50.0 + 1e-3))
@@ -182,7 +198,7 @@ def test_turbulence_levels_are_the_scenarios_and_a_bad_one_is_an_input_error(sho
 
 
 def test_the_simulator_starts_at_rest_on_the_start_point_with_the_heading_asked(tmp_path, monkeypatch):
-    from flightcheck.simulator import Simulator
+    from flightcheck.simulator import Simulator, logged_power
 
     monkeypatch.chdir(tmp_path)
     sc = flat_world(ground=10.0)
@@ -191,14 +207,12 @@ def test_the_simulator_starts_at_rest_on_the_start_point_with_the_heading_asked(
     np.testing.assert_allclose((x, y, z), sc.start, atol=1e-6)
     np.testing.assert_allclose((vx, vy, vz, roll, pitch), 0.0, atol=1e-6)
     assert yaw == pytest.approx(math.radians(90.0))
-    assert sim.terrain_height(x, y) == pytest.approx(10.0) and math.isnan(sim.terrain_height(-5.0, y))
     motors = sim.read_motors()
-    assert len(motors) == 5 and motors[4] > 0  # spun up: the motors draw power
-    sim.write_commands(0.0, 0.0, 0.0, 1.0)
+    assert len(motors) == 12 and logged_power(np.array([motors]))[0] > 0  # spun up: the motors draw power
     sim.set_wind(0.0, 0.0, 0.0)
     sim.set_ground(10.0)
     for _ in range(25):
-        sim.step()
+        sim.step(0.0, 0.0, 0.0, 1.0)
     assert sim.read_state()[5] > 0.5  # full collective climbs
 
 

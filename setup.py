@@ -33,10 +33,12 @@ class BuildKernels(build_ext):
 
                 build_ahead_of_time(target.parent, target.name)
         except Exception as exc:  # an install without these kernels still works: they compile on first use
-            print(f"warning: kernels not compiled ahead of time ({type(exc).__name__}: {exc}); "
+            reason = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+            print(f"warning: kernels not compiled ahead of time ({type(exc).__name__}: {reason}); "
                   "they will compile on first use instead", file=sys.stderr)
         for package in ("planner", "flightcheck", "aircraft"):
             compileall.compile_dir(root / package, quiet=1)
 
 
-setup(ext_modules=[Extension("planner._kernels", sources=[])], cmdclass={"build_ext": BuildKernels})
+# optional: an install whose build left no module (see above) is still an install
+setup(ext_modules=[Extension("planner._kernels", sources=[], optional=True)], cmdclass={"build_ext": BuildKernels})

@@ -47,7 +47,7 @@ KERNEL_MODULES = ("planner.terrain", "planner.constraints", "planner.cost", "pla
                   "flightcheck.control")
 #: Source files outside ``planner/`` that hold kernels (paths from the folder holding ``planner/``),
 #: hashed into :func:`source_digest` with the planner's own.
-_KERNEL_FILES_OUTSIDE = ("flightcheck/control.py",)
+_KERNEL_FILES_OUTSIDE = tuple(f"{name.replace('.', '/')}.py" for name in KERNEL_MODULES if not name.startswith("planner."))
 #: The extension module ``setup.py`` builds from them.
 AHEAD_OF_TIME_MODULE = "planner._kernels"
 _NOT_LOOKED = object()

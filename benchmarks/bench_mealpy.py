@@ -28,6 +28,15 @@ energies, mean and besiege moves, one for the exploration, one for the acceptanc
 
 So the speed-up over mealpy is bounded by mealpy's time per evaluation over the objective's
 alone, about 12-13x on paper-case1, whatever the optimizer does; the run reaches about 10-11x.
+
+With the kernels compiled at install (December 2026, the same 396 batches of seed 1, quiet
+machine): 3.15 us an evaluation, 10.0x (SCHHO 8.2x). The cost kernel is 2.2 us a path: its terms
+0.85 (the threat term's 11 segments x 4 threats x 10 samples; 0.2 without threats) and its
+violations 1.42, most of it the exact clearance walk, which visits each piece of the path between
+grid lines (about 170 a path here, 6-8 ns each: optimised paths fly near the clearance floor,
+where the block maxima cannot prove a piece clear); decoding and the Python around the kernel
+0.3, the optimizer's own moves 0.68. 20x would need 1.57 us in all, so the kernel would have to
+run about twice as fast with the same bits; larger block tables (5-7 levels) do not help.
 """
 
 from __future__ import annotations

@@ -164,26 +164,42 @@ def test_every_kernel_a_plan_or_a_check_runs_from_python_compiles_at_install():
     assert len({_jit_cache.export_name(fn) for fn in exported}) == len(exported)
 
 
-def test_the_install_compiled_the_kernels_ahead_of_time():
+def _installed_kernels():
+    """The module the install compiled: a failure in CI (the install's build broke), a skip on a checkout edited since."""
     module = _jit_cache.ahead_of_time_module()
     if module is None:
         if os.environ.get("CI"):
             pytest.fail("planner._kernels is missing or stale after `pip install`: see the install's warning")
         pytest.skip("planner._kernels not built for these sources (edited since `pip install -e .`)")
+    return module
+
+
+def test_the_install_compiled_the_kernels_ahead_of_time():
+    module = _installed_kernels()
     for fn in _jit_cache.ahead_of_time_kernels():
         assert compiled(fn) is getattr(module, _jit_cache.export_name(fn))
         assert _jit_cache.is_loaded(fn) and _jit_cache.prefer_compiled(fn)
     assert _jit_cache.kernels_cached("default")
 
 
-@pytest.mark.parametrize("marker", ["_sources_marker", "_cpu_marker"])
-def test_kernels_built_from_other_sources_or_for_another_cpu_are_not_used(monkeypatch, marker):
-    if _jit_cache.ahead_of_time_module() is None:
-        pytest.skip("planner._kernels not built for these sources")
+@pytest.mark.parametrize("stale", [None, "_sources_marker", "_cpu_marker"])
+def test_kernels_built_from_other_sources_or_for_another_cpu_are_not_used(monkeypatch, stale):
+    import sys
+    import types
+
+    built = types.ModuleType(_jit_cache.AHEAD_OF_TIME_MODULE)
+    for marker in ("_sources_marker", "_cpu_marker"):
+        name = "sources_0123456789abcdef" if marker == stale else getattr(_jit_cache, marker)()
+        setattr(built, name, lambda: 0)
+    built.constraints___exact_kernel = lambda *args: None
+    monkeypatch.setitem(sys.modules, _jit_cache.AHEAD_OF_TIME_MODULE, built)
     monkeypatch.setattr(_jit_cache, "_ahead", _jit_cache._NOT_LOOKED)
-    monkeypatch.setattr(_jit_cache, marker, lambda: "other_0123456789abcdef")
-    assert _jit_cache.ahead_of_time_module() is None
-    assert _jit_cache._ahead_of_time_function(constraints._exact_kernel) is None
+    if stale is None:
+        assert _jit_cache.ahead_of_time_module() is built
+        assert _jit_cache._ahead_of_time_function(constraints._exact_kernel) is built.constraints___exact_kernel
+    else:
+        assert _jit_cache.ahead_of_time_module() is None
+        assert _jit_cache._ahead_of_time_function(constraints._exact_kernel) is None
 
 
 @pytest.mark.slow
@@ -191,10 +207,11 @@ def test_ahead_of_time_and_just_in_time_cost_kernels_give_the_same_bits(monkeypa
     from planner.cost import population_kernel
     from planner.problem import PathProblem
 
+    module = _installed_kernels()
     problem = PathProblem(Scenario.load("paper-case3"))
     X = np.random.default_rng(4).uniform(problem.lower, problem.upper, (40, problem.lower.size))
     costs = []
-    for machine in (compiled(population_kernel), _jit_cache.jit(population_kernel)):
+    for machine in (getattr(module, _jit_cache.export_name(population_kernel)), _jit_cache.jit(population_kernel)):
         monkeypatch.setitem(_jit_cache._DISPATCHERS, population_kernel, machine)
         costs.append(problem.evaluate(X))
     assert np.isfinite(costs[0]).all() and np.array_equal(costs[0], costs[1])

@@ -98,7 +98,7 @@ def source_digest() -> str:
     return _digest
 
 
-def kernel(*signatures: str, **options):
+def kernel(*signatures: str, leaf: bool = False, **options):
     """Mark a function as a numba kernel without importing numba.
 
     Parameters
@@ -107,6 +107,11 @@ def kernel(*signatures: str, **options):
         numba signatures (``"void(float64[:, ::1], ...)"``); with them the kernel compiles for
         exactly these types when :func:`compiled` first builds it, and never for others. Without,
         it compiles for the types of each call (helpers called only from other kernels).
+    leaf : bool
+        The kernel creates no arrays: it is compiled without numba's reference counting. A call
+        of a counted kernel increments and decrements every array it is given, atomically,
+        which took a quarter of the cost kernel's time in its per-segment helpers. A leaf that
+        tried to create an array would fail to compile, not misbehave.
     **options
         Passed to ``numba.njit`` (``inline="always"``, ``fastmath=True``); ``cache=True`` always.
 
@@ -115,6 +120,9 @@ def kernel(*signatures: str, **options):
     callable
         A decorator returning the function itself, unchanged and callable as Python.
     """
+
+    if leaf:
+        options["_nrt"] = False
 
     def mark(fn):
         setattr(fn, _MARK, (signatures, options))

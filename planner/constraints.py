@@ -85,7 +85,7 @@ PYTHON_SECONDS_PER_ZONE, PYTHON_SECONDS_PER_ZONE_EDGE = 3e-6, 4e-6
 # into its one caller, the cost kernel, which saves a level of linking and re-optimising.
 
 
-@kernel()
+@kernel(leaf=True)
 def _first_crossing(u0, du):
     """Parameter of the first grid line crossed from ``u0`` moving ``du`` per unit t, and the step."""
     if du > 0:
@@ -149,13 +149,13 @@ def block_maxima(elev: np.ndarray, levels: int = BLOCK_LEVELS) -> np.ndarray:
     return out
 
 
-@kernel()
+@kernel(leaf=True)
 def _cell_index(u, n):
     """Cell column (or row) of grid coordinate ``u`` on an axis of ``n`` nodes, clamped to the grid."""
     return min(int(min(max(u, 0.0), n - 1.0)), n - 2)
 
 
-@kernel()
+@kernel(leaf=True)
 def _block_max(blockmax, levels, i0, i1, j0, j1):
     """Highest terrain over cells ``i0 … i1`` by ``j0 … j1``; ``inf`` when a side has ``2**levels`` or more."""
     if i1 - i0 >= (1 << levels) - 1 or j1 - j0 >= (1 << levels) - 1:
@@ -172,7 +172,7 @@ def _block_max(blockmax, levels, i0, i1, j0, j1):
     return max(max(blockmax[k, i0, j0], blockmax[k, i0, j2]), max(blockmax[k, i2, j0], blockmax[k, i2, j2]))
 
 
-@kernel()
+@kernel(leaf=True)
 def segment_min_clearance(x0, y0, z0, x1, y1, z1, elev, blockmax, ox, oy, cell, floor):
     """Lowest ``z - terrain`` along the segment and the parameter ``t`` in [0, 1] where it occurs.
 
@@ -301,7 +301,7 @@ def segment_min_clearance(x0, y0, z0, x1, y1, z1, elev, blockmax, ox, oy, cell, 
     return best, best_t
 
 
-@kernel()
+@kernel(leaf=True)
 def segment_threat_penetration(x0, y0, z0, x1, y1, z1, cx, cy, cz, radius, cylinder):
     """How deep the segment enters one threat (``R - closest distance``, m; <= 0 outside) and where (t)."""
     dx = x1 - x0
@@ -340,7 +340,7 @@ def segment_threat_penetration(x0, y0, z0, x1, y1, z1, cx, cy, cz, radius, cylin
 # and continuous in the vertices, so the penalty leads a path out of it by the shortest way.
 
 
-@kernel()
+@kernel(leaf=True)
 def _in_polygon(px, py, edges, e0, e1):
     """Whether ``(px, py)`` is inside the rings whose edges are ``edges[e0:e1]``, by the even-odd rule."""
     inside = False
@@ -354,7 +354,7 @@ def _in_polygon(px, py, edges, e0, e1):
     return inside
 
 
-@kernel()
+@kernel(leaf=True)
 def _along_edge(t, x0, y0, dx, dy, edges, e0, e1):
     """Whether parameter ``t`` of the line from ``(x0, y0)`` along ``(dx, dy)`` (not zero) is on an edge lying on that line."""
     dd = dx * dx + dy * dy
@@ -371,7 +371,7 @@ def _along_edge(t, x0, y0, dx, dy, edges, e0, e1):
     return False
 
 
-@kernel()
+@kernel(leaf=True)
 def _level_roots(g0, b, c, level, rs, n):
     """Append to ``rs[n:]`` each ``s`` in (0, 1) where ``g0 + b s - c s^2`` crosses ``level``; the new count.
 
@@ -403,7 +403,7 @@ def _level_roots(g0, b, c, level, rs, n):
     return n
 
 
-@kernel()
+@kernel(leaf=True)
 def _sort_after_first(a, n):
     """Sort ``a[1:n]`` ascending in place (insertion: a handful of crossing parameters, most already in order)."""
     for i in range(2, n):
@@ -415,7 +415,7 @@ def _sort_after_first(a, n):
         a[k + 1] = v
 
 
-@kernel()
+@kernel(leaf=True)
 def _band_fraction(g0, b, c, lo, hi, rs):
     """Fraction of ``s`` in [0, 1] where ``lo <= g0 + b s - c s^2 <= hi``, and the first such ``s`` (-1 if none).
 
@@ -442,7 +442,7 @@ def _band_fraction(g0, b, c, lo, hi, rs):
     return total, first
 
 
-@kernel()
+@kernel(leaf=True)
 def _agl_band_part(x0, y0, z0, dx, dy, dz, ta, tb, elev, ox, oy, cell, lo, hi, rs):
     """Measure of ``t`` in [ta, tb] where the height above the terrain is in ``[lo, hi]``, and the first such t (-1 if none).
 
@@ -492,7 +492,7 @@ def _agl_band_part(x0, y0, z0, dx, dy, dz, ta, tb, elev, ox, oy, cell, lo, hi, r
     return total, first
 
 
-@kernel()
+@kernel(leaf=True)
 def segment_zone_inside(x0, y0, z0, x1, y1, z1, edges, info, zone, elev, ox, oy, cell, ts, rs):
     """Fraction of the segment inside zone ``zone`` (of its length, in [0, 1]) and the parameter ``t`` where it enters.
 
@@ -592,7 +592,7 @@ def segment_zone_inside(x0, y0, z0, x1, y1, z1, edges, info, zone, elev, ox, oy,
     return min(total, 1.0), max(first, 0.0)
 
 
-@kernel()
+@kernel(leaf=True)
 def _turn_angle(ax, ay, bx, by):
     """Heading change between two horizontal vectors, rad in [0, π]; 0 if either is vertical."""
     if ax * ax + ay * ay < 1e-18 or bx * bx + by * by < 1e-18:
@@ -600,7 +600,7 @@ def _turn_angle(ax, ay, bx, by):
     return abs(math.atan2(ax * by - ay * bx, ax * bx + ay * by))
 
 
-@kernel()
+@kernel(leaf=True)
 def _path_segments(P, elev, blockmax, ox, oy, cell, floor, max_climb, max_turn, tc, tr, tcyl,
                    seg_len, clear, clear_t, climb, turn, pen, pen_t):
     """Per-segment quantities of one path ``P (m, 3)``, written into the output arrays.
@@ -640,7 +640,7 @@ def _path_segments(P, elev, blockmax, ox, oy, cell, floor, max_climb, max_turn, 
         prev_horizontal = horizontal
 
 
-@kernel(inline="always")
+@kernel(leaf=True)
 def path_violations(P, elev, blockmax, tc, tr, tcyl, scalars, buf, out):
     """Normalised violations of one path ``P (m, 3)`` into ``out[:8]``: every check but the zones.
 

@@ -27,7 +27,7 @@ INFEASIBLE_OFFSET = 10.0
 VIOLATION_WEIGHT = 100.0
 
 
-@kernel(fastmath=True)
+@kernel(leaf=True, fastmath=True)
 def path_terms(P, tc, tr, tq, tcyl, K, L0, ceiling, out):
     """The three cost terms of one path ``P (m, 3)`` into ``out (3,)``."""
     m = P.shape[0]

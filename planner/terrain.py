@@ -17,7 +17,7 @@ from planner._jit_cache import call, kernel
 from planner.errors import InputError
 
 
-@kernel()
+@kernel(leaf=True)
 def bilinear(u, v, elev):
     """Bilinear height at grid coordinates ``(u, v)`` (column, row units), clamped to the grid.
 
@@ -36,7 +36,7 @@ def bilinear(u, v, elev):
     return (elev[i, j] * (1 - fu) + elev[i, j + 1] * fu) * (1 - fv) + (elev[i + 1, j] * (1 - fu) + elev[i + 1, j + 1] * fu) * fv
 
 
-@kernel()
+@kernel(leaf=True)
 def _height_at(x, y, x_min, x_max, y_min, y_max, cell, elev):
     """Height at ``(x, y)``, m, on the grid whose element ``[0, 0]`` is at ``(x_min, y_min)``; NaN off it."""
     if not (x_min <= x <= x_max and y_min <= y <= y_max):

@@ -608,11 +608,15 @@ def _path_segments(P, elev, blockmax, ox, oy, cell, floor, max_climb, max_turn, 
     ``clear`` is exact below ``floor`` (see :func:`segment_min_clearance`). ``climb`` and
     ``turn`` hold the exact angle where it exceeds ``max_climb`` / ``max_turn`` (rad) and 0
     elsewhere: comparing tangents and cosines first spares an ``atan2`` for the many angles
-    that are within their limit.
+    that are within their limit. With ``floor = inf`` every quantity is exact; with a finite
+    ``floor`` the caller wants the violations only, and ``pen`` is ``-inf`` for a segment
+    whose midpoint is farther from a threat's centre than its radius plus half the segment's
+    length, which proves the segment outside (a square root and a division spared per pair).
     """
     m = P.shape[0]
     tan_climb = math.tan(max_climb)
     cos_turn = math.cos(max_turn)
+    violations_only = floor < np.inf
     prev_horizontal = 0.0
     for i in range(m - 1):
         x0, y0, z0 = P[i, 0], P[i, 1], P[i, 2]
@@ -627,6 +631,21 @@ def _path_segments(P, elev, blockmax, ox, oy, cell, floor, max_climb, max_turn, 
         clear[i] = g
         clear_t[i] = t
         for j in range(tr.shape[0]):
+            if violations_only:
+                mx = x0 + 0.5 * hx - tc[j, 0]
+                my = y0 + 0.5 * hy - tc[j, 1]
+                if tcyl[j]:
+                    mid2 = mx * mx + my * my
+                    reach = tr[j] + 0.5 * horizontal
+                else:
+                    mz = z0 + 0.5 * hz - tc[j, 2]
+                    mid2 = mx * mx + my * my + mz * mz
+                    reach = tr[j] + 0.5 * seg_len[i]
+                # the margin covers the rounding of both sides many times over
+                if mid2 > reach * reach * (1.0 + 1e-9):
+                    pen[i, j] = -np.inf
+                    pen_t[i, j] = 0.5
+                    continue
             d, tt = segment_threat_penetration(x0, y0, z0, x1, y1, z1, tc[j, 0], tc[j, 1], tc[j, 2], tr[j], tcyl[j])
             pen[i, j] = d
             pen_t[i, j] = tt

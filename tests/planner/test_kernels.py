@@ -150,6 +150,28 @@ def test_warm_up_says_once_that_it_compiles(monkeypatch, tmp_path):
     assert _jit_cache.is_loaded(population_kernel)
 
 
+@kernel(leaf=True)
+def _leaf_that_creates_an_array(n):
+    return np.zeros(n)[0]
+
+
+def test_a_leaf_kernel_counts_no_references_so_it_cannot_create_arrays():
+    from numba.core.errors import TypingError
+
+    with pytest.raises(TypingError):
+        _jit_cache.jit(_leaf_that_creates_an_array)(3)
+
+
+def test_the_cost_kernels_per_path_and_per_segment_helpers_are_leaves():
+    from planner import cost
+
+    # counted, each of their calls would increment and decrement every array argument atomically
+    helpers = (cost.path_terms, constraints.path_violations, constraints._path_segments,
+               constraints.segment_min_clearance, constraints.segment_threat_penetration, terrain.bilinear)
+    for fn in helpers:
+        assert getattr(fn, _jit_cache._MARK)[1].get("_nrt") is False, fn.__name__
+
+
 # --------------------------------------------------------------------------- ahead of time
 
 

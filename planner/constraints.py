@@ -81,8 +81,9 @@ PYTHON_SECONDS_PER_ZONE, PYTHON_SECONDS_PER_ZONE_EDGE = 3e-6, 4e-6
 
 # Small helpers are separate compiled functions, not inline="always": numba types an inlined
 # function again at every call site, and segment_min_clearance's dozen sites took longer to
-# compile than the helpers on their own (LLVM inlines them anyway). path_violations is inlined
-# into its one caller, the cost kernel, which saves a level of linking and re-optimising.
+# compile than the helpers on their own (LLVM inlines them anyway). They are leaves, compiled
+# without reference counting (see kernel()); so is path_violations, which inlined into the cost
+# kernel would count the references of its seven scratch arrays once per path.
 
 
 @kernel(leaf=True)

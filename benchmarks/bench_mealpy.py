@@ -30,13 +30,22 @@ So the speed-up over mealpy is bounded by mealpy's time per evaluation over the 
 alone, about 12-13x on paper-case1, whatever the optimizer does; the run reaches about 10-11x.
 
 With the kernels compiled at install (December 2026, the same 396 batches of seed 1, quiet
-machine): 3.15 us an evaluation, 10.0x (SCHHO 8.2x). The cost kernel is 2.2 us a path: its terms
-0.85 (the threat term's 11 segments x 4 threats x 10 samples; 0.2 without threats) and its
-violations 1.42, most of it the exact clearance walk, which visits each piece of the path between
-grid lines (about 170 a path here, 6-8 ns each: optimised paths fly near the clearance floor,
-where the block maxima cannot prove a piece clear); decoding and the Python around the kernel
-0.3, the optimizer's own moves 0.68. 20x would need 1.57 us in all, so the kernel would have to
-run about twice as fast with the same bits; larger block tables (5-7 levels) do not help.
+machine): 3.15 us an evaluation, 10.0x (SCHHO 8.2x), the cost kernel 2.2 us a path. A profile of
+the compiled module (``perf record`` on planner/_kernels) put a quarter of the kernel in numba's
+reference counting: every call of a helper that takes arrays (11 clearance walks, 11 x 4 threat
+checks and the terms a path) incremented and decremented each array atomically. The helpers
+that create no arrays are now compiled without it (``kernel(leaf=True)``), and the threat check
+skips a segment whose midpoint is farther from the threat than its radius plus half the
+segment's length. Same bits. Then (seed 1, 7 560 evaluations): 2.66-2.69 us an evaluation,
+11.8x (SCHHO 9.2x); the cost kernel 1.60 us a path (the terms 0.77, 0.6 of it the threat term's
+11 segments x 4 threats x 10 samples, one scalar division each; the violations 0.91, of which
+the clearance about 0.55: 9.4 of the 11 segments are cleared at once by their bounding box, the
+other 1.6 walk about 26 pieces of which 10 need the exact minimum), decoding and the Python
+around the kernel 0.39, the optimizer's own moves 0.70. 20x would need 1.57 us in all: the kernel
+alone takes that now. Compiled with ``error_model="numpy"`` (no zero-division check in the
+sample loop) LLVM vectorises the threat term's samples, 0.25 us a path faster, but adds them in
+another order: the term moves by up to 6e-16 relative and the golden plans change, so it is not
+done.
 """
 
 from __future__ import annotations

@@ -7,13 +7,13 @@ minimum and the range over the repeats (the machine may be shared: the minimum i
 estimate), and the fly/bare ratio also in process CPU time, which other jobs disturb less.
 
 Where the follower's time goes, per 50 Hz outer step on top of 4 JSBSim steps (about 19 us):
-reading the state (9 property reads) about 1.2 us, the terrain under the vehicle 0.5 (Python),
-the checks for divergence, crash and goal about 0.7, the outer loop 0.5
-(:func:`flightcheck.control.outer_step` compiled at install: the call and its 16 arguments; as
-Python it was 2.3 us, with the anti-windup and the clamps around it about 3.5), a raw log row
+reading the state (9 property reads) about 1.2 us, the checks for divergence, crash and goal
+about 0.7, the outer loop 0.5 (:func:`flightcheck.control.outer_step`, one call compiled at
+install: the controller stages with their anti-windup and clamps, the terrain under the vehicle
+through :func:`planner.terrain.bilinear`, and the speed; as Python about 6 us), a raw log row
 every other step about 0.7 (power and tracking error are worked out for all rows with numpy
-after the flight: they were 1.5 us a row), the commands and the four JSBSim steps 0.6. Set-up
-(model load, hover spin-up, the reference table) about 8 ms a flight.
+after the flight), the commands and the four JSBSim steps 0.6. Set-up (model load, hover
+spin-up, the reference table) about 8 ms a flight.
 `flightcheck fly` as a process: importing numpy (~70 ms), the command and JSBSim, the flight,
 and its verdict, whose exact clearance walk runs in the kernel compiled at install (loading it
 and checking the CPU with llvmlite ~25 ms; as Python the walk took ~60 ms for 3 400 samples).

@@ -10,7 +10,7 @@ Where the follower's time goes, per 50 Hz outer step on top of 4 JSBSim steps (a
 reading the state (9 property reads) about 1.2 us, the checks for divergence, crash and goal
 about 0.7, the outer loop 0.5 (:func:`flightcheck.control.outer_step`, one call compiled at
 install: the controller stages with their anti-windup and clamps, the terrain under the vehicle
-through :func:`planner.terrain.bilinear`, and the speed; as Python about 6 us), a raw log row
+through :func:`planner.terrain.bilinear`, and the speed), a raw log row
 every other step about 0.7 (power and tracking error are worked out for all rows with numpy
 after the flight), the commands and the four JSBSim steps 0.6. Set-up (model load, hover
 spin-up, the reference table) about 8 ms a flight.

@@ -551,6 +551,40 @@ def test_population_violations_agree_with_check_row_by_row():
     assert 0 < n_feasible < pop
 
 
+@pytest.mark.parametrize("shape", ["hemisphere", "cylinder"])
+def test_the_costs_shortcut_past_threats_never_misses_a_grazing_segment(shape):
+    # A segment leaving a threat radially is the case where its midpoint is nearest to
+    # "radius + half the length", the bound the cost uses to skip a pair: put its near end a hair
+    # inside or outside the radius and compare with the exact check.
+    rng = np.random.default_rng(5)
+    centre = np.array([500.0, 500.0, 0.0])
+    radius = 100.0
+    sc = make_world([Threat(tuple(centre), radius, 1.0, shape)], ceiling=1000.0)
+    paths, hair = [], []
+    for e in (-1e-6, -1e-12, 0.0, 1e-12, 1e-6):
+        for length in (30.0, 150.0):
+            for _ in range(20):
+                u = rng.normal(size=3)
+                if shape == "cylinder":
+                    u[2] = 0.0
+                else:
+                    u[2] = abs(u[2]) + 0.1  # above the dome's base
+                u /= np.linalg.norm(u)
+                near = centre + u * radius * (1.0 + e)
+                if shape == "cylinder":
+                    near[2] = 60.0
+                paths.append([near, near + u * length])
+                hair.append(e)
+    paths = np.array(paths)
+    V = population_violations(sc, paths)[:, CONSTRAINTS.index("threat")]
+    world = constraints.KernelWorld.of(sc)
+    for p, path in enumerate(paths):
+        pen = constraints._exact_segments(world, path)[5]  # every pair measured
+        assert V[p] == np.maximum(pen, 0.0).sum() / radius, (p, hair[p])
+    hair = np.array(hair)
+    assert np.all(V[hair < 0] > 0) and np.all(V[hair > 0] == 0)
+
+
 def test_population_violations_match_check_amounts():
     sc = make_world([Threat((500.0, 500.0, 0.0), 100.0)], ceiling=200.0)
     paths = np.array(

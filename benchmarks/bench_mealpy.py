@@ -43,7 +43,7 @@ the clearance about 0.55: 9.4 of the 11 segments are cleared at once by their bo
 other 1.6 walk about 26 pieces of which 10 need the exact minimum), decoding and the Python
 around the kernel 0.39, the optimizer's own moves 0.70. 20x would need 1.57 us in all: the kernel
 alone takes that now. Compiled with ``error_model="numpy"`` (no zero-division check in the
-sample loop) LLVM vectorises the threat term's samples, 0.25 us a path faster, but adds them in
+sample loop) LLVM vectorises the threat term's samples, the kernel 1.46 us a path, but adds them in
 another order: the term moves by up to 6e-16 relative and the golden plans change, so it is not
 done.
 """

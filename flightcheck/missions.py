@@ -62,7 +62,7 @@ from xml.sax.saxutils import escape
 import numpy as np
 
 from planner.errors import InputError
-from planner.files import atomic_write_text, parse_json, read_text
+from planner.files import atomic_write_text, parse_json, read_head, read_text
 from planner.threats import Threat
 from planner.zones import Zone
 
@@ -1122,15 +1122,7 @@ def read_track(path: str | os.PathLike, frame) -> tuple[np.ndarray, np.ndarray]:
         for), a missing column, a bad number.
     """
     path = Path(path)
-    try:
-        with open(path, "rb") as f:
-            magic = f.read(len(_ULOG_MAGIC))
-    except FileNotFoundError:
-        raise InputError(f"{path}: track file not found") from None
-    except IsADirectoryError:
-        raise InputError(f"{path}: is a directory, expected a track file") from None
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read track file ({exc.strerror or exc})") from None
+    magic = read_head(path, len(_ULOG_MAGIC), "track file")
     if magic == _ULOG_MAGIC or path.suffix.lower() == ".ulg":
         return _read_ulog(path, frame)
     return _read_track_csv(path, frame)

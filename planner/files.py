@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -57,14 +58,31 @@ def read_text(path: str | os.PathLike, what: str = "file") -> str:
     from planner.errors import InputError
 
     path = Path(path)
+    with _reading(path, what):
+        try:
+            return path.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            raise InputError(f"{path}: not a UTF-8 text file") from None
+
+
+def read_head(path: str | os.PathLike, size: int, what: str = "file") -> bytes:
+    """The first ``size`` bytes of ``path`` (a file's magic number), with :func:`read_text`'s errors."""
+    path = Path(path)
+    with _reading(path, what), open(path, "rb") as f:
+        return f.read(size)
+
+
+@contextlib.contextmanager
+def _reading(path: Path, what: str):
+    """Turn the OS's errors on reading ``path`` into one-line :class:`InputError` s."""
+    from planner.errors import InputError
+
     try:
-        return path.read_text(encoding="utf-8")
+        yield
     except FileNotFoundError:
         raise InputError(f"{path}: {what} not found") from None
     except IsADirectoryError:
         raise InputError(f"{path}: is a directory, expected a {what}") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a UTF-8 text file") from None
     except OSError as exc:
         raise InputError(f"{path}: cannot read {what} ({exc.strerror or exc})") from None
 

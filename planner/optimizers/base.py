@@ -192,19 +192,18 @@ class Optimizer:
         k = m if left is None or left >= m else max(0, left)
         if k == 0:
             return np.full(m, np.inf), 0
-        # a copy: NaN is replaced in place below, and f may return an array it keeps
-        raw = np.array(self.f(X if k == m else X[:k]), dtype=np.float64)
+        raw = np.asarray(self.f(X if k == m else X[:k]), dtype=np.float64)
         if raw.shape != (k,):
             raise InputError(
                 f"objective must return shape ({k},) for input of shape {(k,) + X.shape[1:]}, got {raw.shape}"
             )
         self.nfev += k
+        # NaN -> +inf into a fresh array (fmin ignores NaN): f may keep the array it returned
         if k == m:
-            values = raw
+            values = np.fmin(raw, np.inf)
         else:
             values = np.full(m, np.inf)
-            values[:k] = raw
-        np.fmin(values, np.inf, out=values)  # NaN -> +inf in one pass (fmin ignores NaN)
+            np.fmin(raw, np.inf, out=values[:k])
         # rows past k hold +inf, so the first minimum over all rows is the first over the evaluated ones
         i = int(values.argmin())
         if values[i] < self.best_f or not self._seen_any:

@@ -27,9 +27,14 @@ INFEASIBLE_OFFSET = 10.0
 VIOLATION_WEIGHT = 100.0
 
 
-@kernel(leaf=True, fastmath=True)
+@kernel(leaf=True, fastmath=True, error_model="numpy")
 def path_terms(P, tc, tr, tq, tcyl, K, L0, ceiling, out):
-    """The three cost terms of one path ``P (m, 3)`` into ``out (3,)``."""
+    """The three cost terms of one path ``P (m, 3)`` into ``out (3,)``.
+
+    ``error_model="numpy"``: no check for a zero divisor (``d2 >= d2_min > 0`` for any radius
+    above 1e-154 m), so the sample loop runs in vector registers, which saves a third of the
+    terms' time; the samples are then added in another order than one by one.
+    """
     m = P.shape[0]
     k = tr.shape[0]
     qsum = 0.0

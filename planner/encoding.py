@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planner._jit_cache import compiled, kernel
 from planner.errors import InputError
 from planner.scenario import ENCODINGS
 
@@ -54,12 +55,15 @@ class Line(Encoding):
     basis: np.ndarray = field(init=False, repr=False)  # (3, 3): rows along_dir, cross_dir and up
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "basis", np.array([self.along_dir, self.cross_dir, [0.0, 0.0, 1.0]]))
+        # the compiled decode takes C-ordered float64 on trust
+        object.__setattr__(self, "base", np.ascontiguousarray(self.base, dtype=np.float64))
+        object.__setattr__(self, "basis", np.array([self.along_dir, self.cross_dir, [0.0, 0.0, 1.0]], dtype=np.float64))
 
     def decode(self, X):
-        # one (pop n, 3) @ (3, 3) product, not pop stacked ones: the same BLAS kernel per row, 3x faster
-        W = (X.reshape(-1, 3) @ self.basis).reshape(X.shape[0], self.n, 3)
-        W += self.base
+        # compiled: a BLAS product and an addition cost ten times the arithmetic on a planner's batch
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        W = np.empty((X.shape[0], self.n, 3))
+        compiled(line_waypoints)(X, self.basis, self.base, W)
         return W
 
     def encode(self, waypoints):
@@ -94,6 +98,26 @@ class Spherical(Encoding):
         centre = 0.5 * (self.lower[2] + self.upper[2])
         phi = centre + (phi - centre + np.pi) % (2 * np.pi) - np.pi
         return np.stack([r, psi, phi], axis=-1).reshape(-1, self.n * 3)
+
+
+_IN2 = "Array(float64, 2, 'C', readonly=True)"
+
+
+@kernel(f"void({_IN2}, {_IN2}, {_IN2}, float64[:, :, ::1])")
+def line_waypoints(X, basis, base, W):
+    """:class:`Line`'s waypoints ``W (pop, n, 3)`` of ``X (pop, 3 n)``, m.
+
+    Waypoint ``k`` of path ``p`` is ``base[k] + (along basis[0] + cross basis[1] + up basis[2])``,
+    rounded after each operation in that order (no fused multiply-adds), so the compiled and
+    the Python function agree and a path's waypoints do not depend on the batch it is in.
+    """
+    for p in range(X.shape[0]):
+        for k in range(base.shape[0]):
+            along = X[p, 3 * k]
+            cross = X[p, 3 * k + 1]
+            up = X[p, 3 * k + 2]
+            for d in range(3):
+                W[p, k, d] = base[k, d] + (along * basis[0, d] + cross * basis[1, d] + up * basis[2, d])
 
 
 def make_encoding(scenario, name: str | None = None) -> Encoding:

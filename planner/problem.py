@@ -7,7 +7,7 @@ import numpy as np
 from planner._jit_cache import compiled
 from planner.constraints import KernelWorld, zone_kernel
 from planner.cost import population_kernel, waypoint_cost
-from planner.encoding import make_encoding
+from planner.encoding import line_waypoints, make_encoding
 
 
 class PathProblem:
@@ -40,6 +40,8 @@ class PathProblem:
         self.upper = self.encoding.upper
         self.dim = self.lower.size
         compiled(population_kernel)  # compiled or loaded here, before any optimizer's clock starts
+        if self.encoding.name == "line":
+            compiled(line_waypoints)
         if self.world.zone_info.shape[0]:
             # the cost adds the zones' column from its own kernel, which a scenario without zones never loads
             compiled(zone_kernel)

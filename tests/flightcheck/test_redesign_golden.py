@@ -7,7 +7,9 @@ when a change of results is intended, and say so in the commit.
 
 Intended since: the electrical power model was re-fitted to bench data (``aircraft/power.py``),
 so ``power`` digests and energies were re-recorded; the flight dynamics digests (t, p, v,
-attitude, motors) are the pre-redesign tree's, bit for bit.
+attitude, motors) are the pre-redesign tree's, bit for bit. The threat term's samples were then
+summed in vector registers (``planner.cost.path_terms``): plan costs moved in their last bit and
+were re-recorded; every plan's waypoints are the same bits as before.
 """
 
 from __future__ import annotations

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from planner.encoding import line_waypoints
 from planner.errors import InputError
 from planner.problem import PathProblem
 from planner.scenario import ENCODINGS, Limits, Planning, Scenario
@@ -232,11 +233,15 @@ def test_bounds_of_a_vertical_start_goal(encoding):
 
 
 @pytest.mark.parametrize("pop", [1, 2, 7, 30, 64])
-def test_line_decode_is_the_stacked_product(pop):
-    # Line.decode multiplies all rows at once; the costs stay bit-identical only if that equals
-    # the per-path stacked product (the same BLAS kernel for every row)
+def test_line_decode_is_the_product_row_by_row(pop):
+    # the compiled decode rounds as its Python source does, and a path's waypoints do not depend
+    # on the batch it is decoded in (the costs of a path must not either)
     prob = PathProblem(Scenario.load("paper-case1"), "line")
     X = prob.lower + np.random.default_rng(pop).random((pop, prob.dim)) * (prob.upper - prob.lower)
     enc = prob.encoding
-    stacked = X.reshape(pop, enc.n, 3) @ enc.basis + enc.base
-    assert np.array_equal(enc.decode(X), stacked)
+    W = enc.decode(X)
+    as_python = np.empty_like(W)
+    line_waypoints(X, enc.basis, enc.base, as_python)
+    assert np.array_equal(W, as_python)
+    assert all(np.array_equal(W[p], enc.decode(X[p:p + 1])[0]) for p in range(pop))
+    np.testing.assert_allclose(W, X.reshape(pop, enc.n, 3) @ enc.basis + enc.base, rtol=0, atol=1e-9)

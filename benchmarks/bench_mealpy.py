@@ -113,17 +113,20 @@ def main() -> None:
     problem = PathProblem(Scenario.load(args.scenario))
     for algorithm in ("hho", "schho"):  # compile or load every kernel before timing
         warm_up(algorithm)
+    runs = {"mealpy OriginalHHO": lambda s: run_mealpy(problem, s, 200, 30),
+            "flightcheck hho": lambda s: run_ours(problem, "hho", s, 200, 30),
+            "flightcheck schho": lambda s: run_ours(problem, "schho", s, 200, 30)}
+    measured = {name: [] for name in runs}
+    # seed by seed, the three runs one after another: a slow spell of a shared machine then
+    # slows all three alike instead of one of them
+    for seed in range(1, args.repeats + 1):
+        for name, fn in runs.items():
+            measured[name].append(fn(seed))
     rows = {}
-    for name, fn in [("mealpy OriginalHHO", lambda s: run_mealpy(problem, s, 200, 30)),
-                     ("flightcheck hho", lambda s: run_ours(problem, "hho", s, 200, 30)),
-                     ("flightcheck schho", lambda s: run_ours(problem, "schho", s, 200, 30))]:
-        per_eval, times, costs = [], [], []
-        for seed in range(1, args.repeats + 1):
-            wall, nfev, cost = fn(seed)
-            per_eval.append(wall / nfev * 1e6)
-            times.append(wall)
-            costs.append(cost)
-        rows[name] = (min(per_eval), max(per_eval), min(times), statistics.median(costs))
+    for name, results in measured.items():
+        per_eval = [wall / nfev * 1e6 for wall, nfev, _ in results]
+        rows[name] = (min(per_eval), max(per_eval), min(wall for wall, _, _ in results),
+                      statistics.median(cost for _, _, cost in results))
     breakdown = {algorithm: _breakdown(problem, algorithm) for algorithm in ("hho", "schho")}
     ref = rows["mealpy OriginalHHO"][0]
     print(f"{args.scenario}, N=30, T=200, {args.repeats} seeds, {platform.processor() or platform.machine()}, "

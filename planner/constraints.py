@@ -602,21 +602,19 @@ def _turn_angle(ax, ay, bx, by):
 
 
 @kernel(leaf=True)
-def _path_segments(P, elev, blockmax, ox, oy, cell, floor, max_climb, max_turn, tc, tr, tcyl,
+def _path_segments(P, elev, blockmax, ox, oy, cell, floor, tan_climb, cos_turn, tc, tr, tcyl,
                    seg_len, clear, clear_t, climb, turn, pen, pen_t):
     """Per-segment quantities of one path ``P (m, 3)``, written into the output arrays.
 
     ``clear`` is exact below ``floor`` (see :func:`segment_min_clearance`). ``climb`` and
-    ``turn`` hold the exact angle where it exceeds ``max_climb`` / ``max_turn`` (rad) and 0
-    elsewhere: comparing tangents and cosines first spares an ``atan2`` for the many angles
-    that are within their limit. With ``floor = inf`` every quantity is exact; with a finite
+    ``turn`` hold the exact angle where it exceeds the climb / turn limit (rad) and 0
+    elsewhere: comparing with the limits' tangent ``tan_climb`` and cosine ``cos_turn`` first
+    spares an ``atan2`` for the many angles that are within their limit. With ``floor = inf`` every quantity is exact; with a finite
     ``floor`` the caller wants the violations only, and ``pen`` is ``-inf`` for a segment
     whose midpoint is farther from a threat's centre than its radius plus half the segment's
     length, which proves the segment outside (a square root and a division spared per pair).
     """
     m = P.shape[0]
-    tan_climb = math.tan(max_climb)
-    cos_turn = math.cos(max_turn)
     violations_only = floor < np.inf
     prev_horizontal = 0.0
     for i in range(m - 1):
@@ -677,8 +675,8 @@ def path_violations(P, elev, blockmax, tc, tr, tcyl, scalars, buf, out):
     max_turn, max_climb, ceiling = scalars[SCALAR_MAX_TURN], scalars[SCALAR_MAX_CLIMB], scalars[SCALAR_CEILING]
     L0, hscale = scalars[SCALAR_LENGTH_SCALE], scalars[SCALAR_HEIGHT_SCALE]
     # clearance only matters below the floor, so cells provably above it are not walked
-    _path_segments(P, elev, blockmax, x_min, y_min, scalars[SCALAR_CELL_SIZE], min_clear, max_climb, max_turn, tc, tr, tcyl,
-                   seg_len, clear, clear_t, climb, turn, pen, pen_t)
+    _path_segments(P, elev, blockmax, x_min, y_min, scalars[SCALAR_CELL_SIZE], min_clear, scalars[SCALAR_TAN_CLIMB],
+                   scalars[SCALAR_COS_TURN], tc, tr, tcyl, seg_len, clear, clear_t, climb, turn, pen, pen_t)
     v_seg = 0.0
     v_clear = 0.0
     v_climb = 0.0
@@ -741,7 +739,7 @@ def _exact_kernel(P, elev, blockmax, ox, oy, cell, max_climb, max_turn, tc, tr, 
     Its own entry point with one signature, inputs read-only, so that :func:`check` and
     :func:`check_track` share one compiled specialisation whatever arrays they are given.
     """
-    _path_segments(P, elev, blockmax, ox, oy, cell, np.inf, max_climb, max_turn, tc, tr, tcyl,
+    _path_segments(P, elev, blockmax, ox, oy, cell, np.inf, math.tan(max_climb), math.cos(max_turn), tc, tr, tcyl,
                    seg_len, clear, clear_t, climb, turn, pen, pen_t)
 
 
@@ -818,7 +816,9 @@ SCALAR_X_MIN, SCALAR_X_MAX, SCALAR_Y_MIN, SCALAR_Y_MAX, SCALAR_CELL_SIZE = 0, 1,
 SCALAR_MIN_SEGMENT, SCALAR_MAX_LENGTH, SCALAR_MIN_CLEARANCE, SCALAR_MAX_TURN, SCALAR_MAX_CLIMB, SCALAR_CEILING = 5, 6, 7, 8, 9, 10
 SCALAR_LENGTH_SCALE, SCALAR_HEIGHT_SCALE, SCALAR_SAMPLES = 11, 12, 13
 SCALAR_WEIGHT_LENGTH, SCALAR_WEIGHT_HEIGHT, SCALAR_WEIGHT_THREAT = 14, 15, 16
-N_SCALARS = 17
+#: The climb and turn limits' tangent and cosine: two libm calls a path spared.
+SCALAR_TAN_CLIMB, SCALAR_COS_TURN = 17, 18
+N_SCALARS = 19
 
 
 @dataclass(frozen=True, eq=False)
@@ -900,6 +900,7 @@ class KernelWorld:
         scalars[SCALAR_MIN_SEGMENT], scalars[SCALAR_MAX_LENGTH] = lim.min_segment, lim.max_length
         scalars[SCALAR_MIN_CLEARANCE], scalars[SCALAR_MAX_TURN] = lim.min_clearance, lim.max_turn
         scalars[SCALAR_MAX_CLIMB], scalars[SCALAR_CEILING] = lim.max_climb, lim.ceiling
+        scalars[SCALAR_TAN_CLIMB], scalars[SCALAR_COS_TURN] = math.tan(lim.max_climb), math.cos(lim.max_turn)
         scalars[SCALAR_LENGTH_SCALE], scalars[SCALAR_HEIGHT_SCALE] = self.length_scale, self.height_scale
         scalars[SCALAR_SAMPLES] = self.samples
         scalars[SCALAR_WEIGHT_LENGTH:SCALAR_WEIGHT_THREAT + 1] = self.weights

@@ -674,7 +674,8 @@ def test_kernel_world_scalars_are_its_fields():
         constraints.SCALAR_CEILING: w.limits.ceiling, constraints.SCALAR_LENGTH_SCALE: w.length_scale,
         constraints.SCALAR_HEIGHT_SCALE: w.height_scale, constraints.SCALAR_SAMPLES: w.samples,
         constraints.SCALAR_WEIGHT_LENGTH: w.weights[0], constraints.SCALAR_WEIGHT_HEIGHT: w.weights[1],
-        constraints.SCALAR_WEIGHT_THREAT: w.weights[2],
+        constraints.SCALAR_WEIGHT_THREAT: w.weights[2], constraints.SCALAR_TAN_CLIMB: math.tan(w.limits.max_climb),
+        constraints.SCALAR_COS_TURN: math.cos(w.limits.max_turn),
     }
     assert sorted(by_index) == list(range(constraints.N_SCALARS))
     np.testing.assert_array_equal(w.scalars, [by_index[i] for i in range(constraints.N_SCALARS)])

@@ -14,38 +14,27 @@ range over the seeds: the machine may be shared.
 
 Where flightcheck's time per evaluation goes (printed below the table: the objective timed alone
 on the batches the run evaluated, replayed, and the optimizer's remainder). HHO, paper-case1,
-N = 30, T = 200, about 7 500 evaluations in 400 batches of 19 on average, process CPU time on a
-busy 2-core machine, after the kernels' rewrite (explicit signatures, one compiled call for the
-energies, mean and besiege moves, one for the exploration, one for the acceptance of each batch):
+seed 1: 7 560 evaluations in 396 batches of 19 on average.
 
-- the objective (``PathProblem.evaluate``) 2.7 us a path: the cost kernel about 2.2, and some
-  9 us a batch around it (decoding, ``waypoint_cost`` and ``evaluate_population`` in Python);
-- the optimizer around it 0.8-0.9 us (33-37 us an iteration): the random draws about a third
-  (``standard_normal`` for the Lévy steps 10 us an iteration with dives, ``integers`` 4 us in
-  an iteration with exploration), ``Optimizer.evaluate``'s bookkeeping 4 us a batch, the five
-  compiled calls about 1 us each, the rest Python; SCHHO adds its Cauchy and sine-cosine steps
-  (the sine-cosine draws 11 us and its 900 sines or cosines 11 us an iteration).
+- The cost kernel, about 1.4 us a path (``perf record`` on the compiled module planner/_kernels):
+  the clearance walk 35 % (9.4 of the 11 segments are cleared at once by their bounding box,
+  the other 1.6 walk about 26 grid pieces, 10 of which need the exact minimum), the threat term's
+  samples 24 % (11 segments x 4 threats x 10 samples, in vector registers since the kernel is
+  compiled without a zero-divisor check), the other per-segment checks 15 %, the violations' sums
+  and the loop over the population 12 %, the call from Python the rest.
+- Decoding and the Python around the kernel, about 0.1-0.3 us (the line encoding's decode is
+  compiled: its BLAS product cost ten times the arithmetic).
+- HHO's own moves, 0.7-1.0 us: 40 % the Lévy steps (their normal draws alone 23 %: some 11 ns a
+  number from ``standard_normal`` on this machine), 10 % ``rng.integers`` for the
+  exploration, then the bookkeeping of each batch and five compiled calls an iteration. SCHHO adds
+  its sine-cosine step (810 libm sines or cosines an iteration, a quarter of its own time) and
+  its draws.
 
 So the speed-up over mealpy is bounded by mealpy's time per evaluation over the objective's
-alone, about 12-13x on paper-case1, whatever the optimizer does; the run reaches about 10-11x.
-
-With the kernels compiled at install (December 2026, the same 396 batches of seed 1, quiet
-machine): 3.15 us an evaluation, 10.0x (SCHHO 8.2x), the cost kernel 2.2 us a path. A profile of
-the compiled module (``perf record`` on planner/_kernels) put a quarter of the kernel in numba's
-reference counting: every call of a helper that takes arrays (11 clearance walks, 11 x 4 threat
-checks and the terms a path) incremented and decremented each array atomically. The helpers
-that create no arrays are now compiled without it (``kernel(leaf=True)``), and the threat check
-skips a segment whose midpoint is farther from the threat than its radius plus half the
-segment's length. Same bits. Then (seed 1, 7 560 evaluations): 2.66-2.69 us an evaluation,
-11.8x (SCHHO 9.2x); the cost kernel 1.60 us a path (the terms 0.77, 0.6 of it the threat term's
-11 segments x 4 threats x 10 samples, one scalar division each; the violations 0.91, of which
-the clearance about 0.55: 9.4 of the 11 segments are cleared at once by their bounding box, the
-other 1.6 walk about 26 pieces of which 10 need the exact minimum), decoding and the Python
-around the kernel 0.39, the optimizer's own moves 0.70. 20x would need 1.57 us in all: the kernel
-alone takes that now. Compiled with ``error_model="numpy"`` (no zero-division check in the
-sample loop) LLVM vectorises the threat term's samples, the kernel 1.46 us a path, but adds them in
-another order: the term moves by up to 6e-16 relative and the golden plans change, so it is not
-done.
+alone, about 15-18x, whatever the optimizer does; the runs reach 11.5-14x (December 2026, five
+runs of this script on a 2-core shared VM whose speed swings by half from minute to minute:
+the three optimizers run seed by seed so that a slow spell slows all three). 20x would need the
+objective and the optimizer together under 1.6 us an evaluation.
 """
 
 from __future__ import annotations

@@ -31,9 +31,9 @@ VIOLATION_WEIGHT = 100.0
 def path_terms(P, tc, tr, tq, tcyl, K, L0, ceiling, out):
     """The three cost terms of one path ``P (m, 3)`` into ``out (3,)``.
 
-    ``error_model="numpy"``: no check for a zero divisor (``d2 >= d2_min > 0`` for any radius
-    above 1e-154 m), so the sample loop runs in vector registers, which saves a third of the
-    terms' time; the samples are then added in another order than one by one.
+    ``error_model="numpy"``: no check for a zero divisor (``d2 >= d2_min > 0``), so the sample
+    loop runs in vector registers, which saves a third of the terms' time; the samples are then
+    added in another order than one by one.
     """
     m = P.shape[0]
     k = tr.shape[0]
@@ -68,6 +68,8 @@ def path_terms(P, tc, tr, tq, tcyl, K, L0, ceiling, out):
                     b = ex * dx + ey * dy + ez * dz
                     c = ex * ex + ey * ey + ez * ez
                 r2 = tr[j] * tr[j]
+                if r2 == 0.0:
+                    continue  # a radius under 1e-154 m: (R/d)^4 is 0 but on the centre itself
                 # cap (R/d)^4 at 1e4 (d = R/10) so a sample on a threat's centre stays finite
                 d2_min = 0.01 * r2
                 acc = 0.0

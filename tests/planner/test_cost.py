@@ -148,6 +148,15 @@ def test_threat_term_is_capped_on_the_centre():
     assert np.isfinite(c).all() and np.isfinite(t).all()
 
 
+def test_a_radius_whose_square_underflows_adds_nothing():
+    # 1e-200 m squared is 0: no sample may divide 0 by 0, on the centre or anywhere
+    tiny = make_world([Threat((500.0, 500.0, 0.0), 1e-200, 1.0, "cylinder")])
+    none = make_world([])
+    path = np.array([[S, (500.0, 500.0, 50.0), G]])
+    np.testing.assert_array_equal(cost_terms(tiny, path), cost_terms(none, path))
+    assert np.isfinite(path_cost(tiny, path)).all()
+
+
 def test_no_threats_threat_term_is_zero():
     sc = make_world([])
     path = [S, (500.0, 600.0, 80.0), G]

@@ -16,25 +16,29 @@ Where flightcheck's time per evaluation goes (printed below the table: the objec
 on the batches the run evaluated, replayed, and the optimizer's remainder). HHO, paper-case1,
 seed 1: 7 560 evaluations in 396 batches of 19 on average.
 
-- The cost kernel, about 1.4 us a path (``perf record`` on the compiled module planner/_kernels):
-  the clearance walk 35 % (9.4 of the 11 segments are cleared at once by their bounding box,
-  the other 1.6 walk about 26 grid pieces, 10 of which need the exact minimum), the threat term's
-  samples 24 % (11 segments x 4 threats x 10 samples, in vector registers since the kernel is
-  compiled without a zero-divisor check), the other per-segment checks 15 %, the violations' sums
-  and the loop over the population 12 %, the call from Python the rest.
-- Decoding and the Python around the kernel, about 0.1-0.3 us (the line encoding's decode is
+- The cost kernel, about 1.6 us a path (``perf record`` on the compiled module planner/_kernels):
+  the threat term's samples (11 segments x 4 threats x 10 samples, one scalar division each)
+  about a third, the clearance walk another third (9.4 of the 11 segments are cleared at once by
+  their bounding box, the other 1.6 walk about 26 grid pieces, 10 of which need the exact
+  minimum), the other per-segment checks, the violations' sums and the loop over the population
+  the rest.
+- Decoding and the Python around the kernel, about 0.2-0.3 us (the line encoding's decode is
   compiled: its BLAS product cost ten times the arithmetic).
-- HHO's own moves, 0.7-1.0 us: 40 % the Lévy steps (their normal draws alone 23 %: some 11 ns a
-  number from ``standard_normal`` on this machine), 10 % ``rng.integers`` for the
-  exploration, then the bookkeeping of each batch and five compiled calls an iteration. SCHHO adds
-  its sine-cosine step (810 libm sines or cosines an iteration, a quarter of its own time) and
-  its draws.
+- HHO's own moves, 0.65-0.7 us: 40 % the Lévy steps (their normal draws alone 23 %: some 11 ns a
+  number from ``standard_normal`` on this machine), 10 % ``rng.integers`` for the exploration,
+  then the bookkeeping of each batch and five compiled calls an iteration. SCHHO adds its
+  sine-cosine step (810 libm sines or cosines an iteration, a quarter of its own time) and its
+  draws.
 
 So the speed-up over mealpy is bounded by mealpy's time per evaluation over the objective's
-alone, about 15-18x, whatever the optimizer does; the runs reach 11.5-14x (December 2026, five
-runs of this script on a 2-core shared VM whose speed swings by half from minute to minute:
-the three optimizers run seed by seed so that a slow spell slows all three). 20x would need the
-objective and the optimizer together under 1.6 us an evaluation.
+alone, about 16-17x, whatever the optimizer does; the runs reach 11.4-12.4x (December 2026, on a
+2-core shared VM whose speed swings by half from minute to minute: the three optimizers run
+seed by seed so that a slow spell slows all three). 20x would need the objective and the
+optimizer together under 1.6 us an evaluation. Compiled without numba's zero-divisor check
+(``error_model="numpy"``), LLVM sums the threat term's samples in vector registers and the
+kernel takes 1.4 us; but how it groups the sums depends on the LLVM version (numba 0.60 and
+0.68 give costs that differ in the last bit), so it is not done: a plan must not depend on which
+supported numba runs it.
 """
 
 from __future__ import annotations

@@ -27,14 +27,9 @@ INFEASIBLE_OFFSET = 10.0
 VIOLATION_WEIGHT = 100.0
 
 
-@kernel(leaf=True, fastmath=True, error_model="numpy")
+@kernel(leaf=True, fastmath=True)
 def path_terms(P, tc, tr, tq, tcyl, K, L0, ceiling, out):
-    """The three cost terms of one path ``P (m, 3)`` into ``out (3,)``.
-
-    ``error_model="numpy"``: no check for a zero divisor (``d2 >= d2_min > 0``), so the sample
-    loop runs in vector registers, which saves a third of the terms' time; the samples are then
-    added in another order than one by one.
-    """
+    """The three cost terms of one path ``P (m, 3)`` into ``out (3,)``."""
     m = P.shape[0]
     k = tr.shape[0]
     qsum = 0.0

@@ -7,9 +7,10 @@ when a change of results is intended, and say so in the commit.
 
 Intended since: the electrical power model was re-fitted to bench data (``aircraft/power.py``),
 so ``power`` digests and energies were re-recorded; the flight dynamics digests (t, p, v,
-attitude, motors) are the pre-redesign tree's, bit for bit. The threat term's samples were then
-summed in vector registers (``planner.cost.path_terms``): plan costs moved in their last bit and
-were re-recorded; every plan's waypoints are the same bits as before.
+attitude, motors) are the pre-redesign tree's, bit for bit. The line encoding's decode was then
+compiled (``planner.encoding.line_waypoints``, rounding after each operation where BLAS fused
+them): 8 batch plan costs moved in their last bit and were re-recorded; every plan's waypoints,
+trajectory and flight are the same bits as before.
 """
 
 from __future__ import annotations

@@ -17,11 +17,10 @@ on the batches the run evaluated, replayed, and the optimizer's remainder). HHO,
 seed 1: 7 560 evaluations in 396 batches of 19 on average.
 
 - The cost kernel, about 1.6 us a path (``perf record`` on the compiled module planner/_kernels):
-  the threat term's samples (11 segments x 4 threats x 10 samples, one scalar division each)
-  about a third, the clearance walk another third (9.4 of the 11 segments are cleared at once by
-  their bounding box, the other 1.6 walk about 26 grid pieces, 10 of which need the exact
-  minimum), the other per-segment checks, the violations' sums and the loop over the population
-  the rest.
+  the terms 36 % (mostly the threat term's 11 segments x 4 threats x 10 samples, one scalar
+  division each), the clearance walk 30 % (9.4 of the 11 segments are cleared at once by their
+  bounding box, the other 1.6 walk about 26 grid pieces, 10 of which need the exact minimum), the
+  other per-segment checks 13 %, the violations' sums and the loop over the population 8 %.
 - Decoding and the Python around the kernel, about 0.2-0.3 us (the line encoding's decode is
   compiled: its BLAS product cost ten times the arithmetic).
 - HHO's own moves, 0.65-0.7 us: 40 % the Lévy steps (their normal draws alone 23 %: some 11 ns a

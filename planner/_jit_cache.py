@@ -42,9 +42,9 @@ _DISPATCHERS: dict = {}
 #: The numba dispatcher of each kernel built so far, by its Python function (see :func:`jit`).
 _JITTED: dict = {}
 #: The modules whose kernels :func:`build_ahead_of_time` compiles at install.
-KERNEL_MODULES = ("planner.terrain", "planner.constraints", "planner.cost", "planner.encoding", "planner.optimizers.hho",
-                  "planner.optimizers.schho", "planner.optimizers.sca", "planner.optimizers.cmaes",
-                  "flightcheck.control")
+KERNEL_MODULES = ("planner.terrain", "planner.constraints", "planner.cost", "planner.encoding",
+                  "planner.optimizers.hho", "planner.optimizers.schho", "planner.optimizers.sca",
+                  "planner.optimizers.cmaes", "flightcheck.control")
 #: Source files outside ``planner/`` that hold kernels (paths from the folder holding ``planner/``),
 #: hashed into :func:`source_digest` with the planner's own.
 _KERNEL_FILES_OUTSIDE = tuple(f"{name.replace('.', '/')}.py" for name in KERNEL_MODULES if not name.startswith("planner."))

@@ -609,10 +609,11 @@ def _path_segments(P, elev, blockmax, ox, oy, cell, floor, tan_climb, cos_turn, 
     ``clear`` is exact below ``floor`` (see :func:`segment_min_clearance`). ``climb`` and
     ``turn`` hold the exact angle where it exceeds the climb / turn limit (rad) and 0
     elsewhere: comparing with the limits' tangent ``tan_climb`` and cosine ``cos_turn`` first
-    spares an ``atan2`` for the many angles that are within their limit. With ``floor = inf`` every quantity is exact; with a finite
-    ``floor`` the caller wants the violations only, and ``pen`` is ``-inf`` for a segment
-    whose midpoint is farther from a threat's centre than its radius plus half the segment's
-    length, which proves the segment outside (a square root and a division spared per pair).
+    spares an ``atan2`` for the many angles that are within their limit. With ``floor = inf``
+    every quantity is exact; with a finite ``floor`` the caller wants the violations only, and
+    ``pen`` is ``-inf`` for a segment whose midpoint is farther from a threat's centre than its
+    radius plus half the segment's length, which proves the segment outside (a square root and
+    a division spared per pair).
     """
     m = P.shape[0]
     violations_only = floor < np.inf

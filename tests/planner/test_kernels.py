@@ -176,10 +176,11 @@ def test_the_cost_kernels_per_path_and_per_segment_helpers_are_leaves():
 
 
 def test_every_kernel_a_plan_or_a_check_runs_from_python_compiles_at_install():
-    from planner import cost, optimizers
+    from planner import cost, encoding, optimizers
 
     exported = set(_jit_cache.ahead_of_time_kernels())
-    wanted = {cost.population_kernel, constraints.zone_kernel, constraints._exact_kernel, terrain._heights}
+    wanted = {cost.population_kernel, constraints.zone_kernel, constraints._exact_kernel, terrain._heights,
+              encoding.line_waypoints}
     for name in optimizers.names():
         wanted.update(optimizers.get(name).kernels)
     assert wanted <= exported, sorted(fn.__name__ for fn in wanted - exported)

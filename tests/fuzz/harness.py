@@ -188,3 +188,18 @@ def same(a, b) -> bool:
     if isinstance(a, list) and isinstance(b, list):
         return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
     return type(a) is type(b) and a == b
+
+
+def key_paths(node, prefix=()):
+    """Every (container path, key) in a JSON-like ``node``: dict keys and list indices, depth first."""
+    items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
+    for k, v in items:
+        yield prefix, k
+        yield from key_paths(v, prefix + (k,))
+
+
+def value_at(doc, path):
+    """The container of ``doc`` at ``path``, a sequence of keys from :func:`key_paths`."""
+    for k in path:
+        doc = doc[k]
+    return doc

@@ -32,7 +32,7 @@ from hypothesis import strategies as st
 
 from planner.geo import Frame
 from tests.flightcheck.test_missions import ulog_bytes
-from tests.fuzz.harness import FUZZ, GARBAGE, assert_output, run_cli, same, tempdir, to_toml
+from tests.fuzz.harness import FUZZ, GARBAGE, assert_output, key_paths, run_cli, same, tempdir, to_toml, value_at
 
 # --------------------------------------------------------------------------- the site
 
@@ -191,35 +191,22 @@ FIGURES = st.integers(0, 199).map(lambda k: k == 199)
 # --------------------------------------------------------------------------- mutating JSON documents
 
 
-def _paths(node, prefix=()):
-    """Every (container path, key) in ``node``: dict keys and list indices."""
-    items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
-    for k, v in items:
-        yield prefix, k
-        yield from _paths(v, prefix + (k,))
-
-
-def _at(doc, path):
-    for k in path:
-        doc = doc[k]
-    return doc
-
-
 def mutate_tree(draw, doc, known_keys, junk=JSON, numbers=REFUSED | st.just(HUGE)):
     """One mutation of ``doc`` in place (or a new document, returned): a value replaced by junk or by a refused
     number, a key or element deleted, an extra key (often one the reader knows, in the wrong place), a list made
     longer or shorter, a value wrapped in a list."""
-    paths = list(_paths(doc))
+    paths = list(key_paths(doc))
     op = draw(st.sampled_from(["replace", "number", "delete", "extra", "resize", "wrap"]))
     if not paths:
         return draw(junk)
     if op == "extra":
-        tables = [v for p, k in paths if isinstance(v := _at(doc, p)[k], dict)] + ([doc] if isinstance(doc, dict) else [])
+        tables = [v for p, k in paths if isinstance(v := value_at(doc, p)[k], dict)]
+        tables += [doc] if isinstance(doc, dict) else []
         if tables:
             draw(st.sampled_from(tables))[draw(st.sampled_from(known_keys) | st.text(max_size=6))] = draw(junk)
         return doc
     parent, key = draw(st.sampled_from(paths))
-    container = _at(doc, parent)
+    container = value_at(doc, parent)
     if op == "replace":
         container[key] = draw(junk)
     elif op == "number":

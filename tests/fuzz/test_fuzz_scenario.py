@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from tests.fuzz.harness import FUZZ, GARBAGE, WORLD, fuzz_file, same, to_toml
+from tests.fuzz.harness import FUZZ, GARBAGE, WORLD, fuzz_file, key_paths, same, to_toml, value_at
 
 pytestmark = pytest.mark.slow
 
@@ -159,35 +159,21 @@ def worlds(draw):
     return doc, files
 
 
-def _paths(node, prefix=()):
-    """Every (container path, key) in ``node``: dict keys and list indices."""
-    items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
-    for k, v in items:
-        yield prefix, k
-        yield from _paths(v, prefix + (k,))
-
-
-def _at(doc, path):
-    for k in path:
-        doc = doc[k]
-    return doc
-
-
 @st.composite
 def mutated(draw):
     """:func:`worlds` with 0 to 4 mutations: a value replaced (wrong type, NaN, inf, huge, tiny), a key deleted,
     an extra key, a list made longer or shorter."""
     doc, files = draw(worlds())
     for _ in range(draw(st.integers(0, 4))):
-        paths = list(_paths(doc))
+        paths = list(key_paths(doc))
         op = draw(st.sampled_from(["replace", "number", "delete", "extra", "resize"]))
         if op == "extra" or not paths:
-            tables = [doc] + [v for p, k in paths if isinstance(v := _at(doc, p)[k], dict)]
+            tables = [doc] + [v for p, k in paths if isinstance(v := value_at(doc, p)[k], dict)]
             key = draw(st.sampled_from(KNOWN_KEYS) | st.text(max_size=8))
             draw(st.sampled_from(tables))[key] = draw(JUNK)
             continue
         parent, key = draw(st.sampled_from(paths))
-        container = _at(doc, parent)
+        container = value_at(doc, parent)
         if op == "replace":
             container[key] = draw(JUNK)
         elif op == "number":

@@ -15,8 +15,9 @@ kernel, from one of two places:
   the sources.
 
 Either way the machine code is built from the same source as the Python function, with the same
-operations in the same order, so Python, ahead-of-time and just-in-time results are the same bits
-(kernels compiled with ``fastmath`` excepted: those only run compiled).
+operations in the same order, so Python, ahead-of-time and just-in-time results are the same bits.
+No kernel is compiled with ``fastmath``: it lets LLVM fuse and regroup operations in ways that
+change with the numba version and the CPU, and a plan must not depend on either.
 
 numba keys a cached kernel on its own file only, so a kernel in ``cost.py`` that inlines
 functions from ``constraints.py`` would be loaded stale (and can crash) after an edit or an
@@ -113,7 +114,7 @@ def kernel(*signatures: str, leaf: bool = False, **options):
         which took a quarter of the cost kernel's time in its per-segment helpers. A leaf that
         tried to create an array would fail to compile, not misbehave.
     **options
-        Passed to ``numba.njit`` (``inline="always"``, ``fastmath=True``); ``cache=True`` always.
+        Passed to ``numba.njit`` (``inline="always"``, ``error_model="numpy"``); ``cache=True`` always.
 
     Returns
     -------
@@ -238,9 +239,9 @@ def build_ahead_of_time(directory, filename: str | None = None) -> Path:
     """Compile :func:`ahead_of_time_kernels` into the extension module :data:`AHEAD_OF_TIME_MODULE` in ``directory``.
 
     Called by ``setup.py`` at install; needs numba (with ``numba.pycc``) and a C compiler. The
-    code is for this host's CPU, as numba's own compilation on first use would be: a generic
-    CPU's code loses the fused multiply-adds that ``fastmath`` kernels get, and with them the
-    last bit of some costs. Takes about 15-20 s.
+    code is for this host's CPU, as numba's own compilation on first use would be: it may use
+    vector instructions another CPU lacks (the results are the same bits either way, the
+    arithmetic being strict IEEE). Takes about 15-20 s.
 
     Parameters
     ----------

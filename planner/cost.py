@@ -27,11 +27,20 @@ INFEASIBLE_OFFSET = 10.0
 VIOLATION_WEIGHT = 100.0
 
 
-@kernel(leaf=True, fastmath=True)
-def path_terms(P, tc, tr, tq, tcyl, K, L0, ceiling, out):
-    """The three cost terms of one path ``P (m, 3)`` into ``out (3,)``."""
+@kernel(leaf=True, error_model="numpy")
+def path_terms(P, tc, tr, tq, tcyl, ts, L0, ceiling, ratios, out):
+    """The three cost terms of one path ``P (m, 3)`` into ``out (3,)``.
+
+    ``ts (K,)`` holds the segment parameters of the ``K`` samples, ``s / (K - 1)``, and
+    ``ratios (K,)`` is scratch. Strict IEEE arithmetic: the samples' ratios are worked out in
+    one loop, which LLVM runs in vector registers (no operation depends on another, and
+    numba's zero-divisor check, which would stop it, is off: every divisor is at least
+    ``d2_min > 0``), and summed in order in a second, so compiled, ahead-of-time and Python
+    runs, any numba and any CPU give the same bits.
+    """
     m = P.shape[0]
     k = tr.shape[0]
+    K = ts.shape[0]
     qsum = 0.0
     for j in range(k):
         qsum += tq[j]
@@ -67,12 +76,15 @@ def path_terms(P, tc, tr, tq, tcyl, K, L0, ceiling, out):
                     continue  # a radius under 1e-154 m: (R/d)^4 is 0 but on the centre itself
                 # cap (R/d)^4 at 1e4 (d = R/10) so a sample on a threat's centre stays finite
                 d2_min = 0.01 * r2
+                b2 = 2.0 * b
+                for s in range(K):
+                    t = ts[s]
+                    d2 = c + t * (b2 + t * a)
+                    ratio = r2 / (d2 if d2 > d2_min else d2_min)
+                    ratios[s] = ratio * ratio
                 acc = 0.0
                 for s in range(K):
-                    t = s / (K - 1)
-                    d2 = max(c + t * (2.0 * b + t * a), d2_min)
-                    ratio = r2 / d2
-                    acc += ratio * ratio
+                    acc += ratios[s]
                 f += tq[j] * acc
             threat += li * f / (K * qsum)
     out[0] = total / L0
@@ -143,10 +155,14 @@ def population_kernel(P, ends, elev, blockmax, tc, tr, tcyl, tq, zone, scalars, 
     v[N_CONSTRAINTS - 1] = 0.0
     with_zones = zone.shape[0] > 0
     t = np.empty(3)
+    K = int(scalars[SCALAR_SAMPLES])
+    ts = np.empty(K)
+    for s in range(K):
+        ts[s] = s / (K - 1)
+    ratios = np.empty(K)
     want_cost = cost.shape[0] > 0
     want_terms = terms.shape[0] > 0
     want_violations = violations.shape[0] > 0
-    K = int(scalars[SCALAR_SAMPLES])
     L0, ceiling = scalars[SCALAR_LENGTH_SCALE], scalars[SCALAR_CEILING]
     w_length, w_height, w_threat = scalars[SCALAR_WEIGHT_LENGTH], scalars[SCALAR_WEIGHT_HEIGHT], scalars[SCALAR_WEIGHT_THREAT]
     # element loops, not slice assignments: numba's broadcasting assignment and its error message
@@ -163,7 +179,7 @@ def population_kernel(P, ends, elev, blockmax, tc, tr, tcyl, tq, zone, scalars, 
                 for c in range(N_CONSTRAINTS):
                     violations[p, c] = v[c]
         if want_cost or want_terms:
-            path_terms(path, tc, tr, tq, tcyl, K, L0, ceiling, t)
+            path_terms(path, tc, tr, tq, tcyl, ts, L0, ceiling, ratios, t)
             if want_terms:
                 for c in range(3):
                     terms[p, c] = t[c]

@@ -68,6 +68,28 @@ def test_exact_checks_agree_on_a_grid_with_a_twist_and_a_cylinder():
             assert np.array_equal(a, b)
 
 
+def test_cost_terms_as_python_are_the_compiled_bits():
+    from planner import cost
+
+    rng = np.random.default_rng(5)
+    sc = Scenario.load("paper-case1")
+    # a cylinder among the domes, and a path through a dome's centre (the capped ratio)
+    sc = sc.with_(threats=(*sc.threats, Threat((700.0, 300.0, 0.0), 90.0, 2.0, "cylinder")))
+    world = KernelWorld.of(sc)
+    paths = _random_paths(sc, rng, 40, 7)
+    paths[0, 3] = sc.threats[0].center
+    paths = np.ascontiguousarray(paths)
+    _, machine, _ = cost.evaluate_population(world, paths, terms=True)
+    K = int(world.scalars[constraints.SCALAR_SAMPLES])
+    ts = np.array([s / (K - 1) for s in range(K)])
+    python = np.empty(3)
+    for P, want in zip(paths, machine):
+        cost.path_terms(*_as_python(P, world.threat_center, world.threat_radius, world.threat_index,
+                                    world.threat_cylinder, ts), world.length_scale, world.scalars[constraints.SCALAR_CEILING],
+                        *_as_python(np.empty(K), python))
+        assert np.array_equal(python, want), "Python and compiled cost terms differ"
+
+
 def test_terrain_height_as_python_and_compiled_is_the_same():
     t = peaks_terrain((500.0, 300.0), 10.0, (Peak(200.0, 150.0, 90.0, 60.0, 40.0),), undulation=12.0)
     rng = np.random.default_rng(5)
@@ -170,6 +192,16 @@ def test_the_cost_kernels_per_path_and_per_segment_helpers_are_leaves():
                constraints.segment_min_clearance, constraints.segment_threat_penetration, terrain.bilinear)
     for fn in helpers:
         assert getattr(fn, _jit_cache._MARK)[1].get("_nrt") is False, fn.__name__
+
+
+def test_no_kernel_lets_llvm_regroup_its_arithmetic():
+    import importlib
+
+    # fastmath results change with the numba version and the CPU; a plan must not
+    for module_name in _jit_cache.KERNEL_MODULES:
+        for fn in vars(importlib.import_module(module_name)).values():
+            if _jit_cache.is_kernel(fn):
+                assert not getattr(fn, _jit_cache._MARK)[1].get("fastmath"), f"{module_name}.{fn.__name__}"
 
 
 # --------------------------------------------------------------------------- ahead of time

@@ -16,28 +16,31 @@ Where flightcheck's time per evaluation goes (printed below the table: the objec
 on the batches the run evaluated, replayed, and the optimizer's remainder). HHO, paper-case1,
 seed 1: 7 560 evaluations in 396 batches of 19 on average.
 
-- The cost kernel, about 1.6 us a path (``perf record`` on the compiled module planner/_kernels):
-  the terms 36 % (mostly the threat term's 11 segments x 4 threats x 10 samples, one scalar
-  division each), the clearance walk 30 % (9.4 of the 11 segments are cleared at once by their
-  bounding box, the other 1.6 walk about 26 grid pieces, 10 of which need the exact minimum), the
-  other per-segment checks 13 %, the violations' sums and the loop over the population 8 %.
-- Decoding and the Python around the kernel, about 0.2-0.3 us (the line encoding's decode is
+- The cost kernel, about 1.3 us a path (``perf record`` on the compiled module planner/_kernels):
+  the clearance walk 38 % (9.4 of the 11 segments are cleared at once by their bounding box, the
+  other 1.6 walk about 26 grid pieces, 10 of which need the exact minimum), the terms 35 % (the
+  threat term's 11 segments x 4 threats x 10 samples, one division each, the ten of a segment and
+  threat in vector registers), the other per-segment checks 17 %, the violations' sums and the
+  loop over the population 9 %.
+- Decoding and the Python around the kernel, about 0.2 us (the line encoding's decode is
   compiled: its BLAS product cost ten times the arithmetic).
-- HHO's own moves, 0.65-0.7 us: 40 % the Lévy steps (their normal draws alone 23 %: some 11 ns a
+- HHO's own moves, 0.75-0.8 us: 40 % the Lévy steps (their normal draws alone 23 %: some 11 ns a
   number from ``standard_normal`` on this machine), 10 % ``rng.integers`` for the exploration,
   then the bookkeeping of each batch and five compiled calls an iteration. SCHHO adds its
   sine-cosine step (810 libm sines or cosines an iteration, a quarter of its own time) and its
   draws.
 
 So the speed-up over mealpy is bounded by mealpy's time per evaluation over the objective's
-alone, about 16-17x, whatever the optimizer does; the runs reach 11.4-12.4x (December 2026, on a
+alone, about 19x, whatever the optimizer does; the runs reach 12.4-12.9x (December 2026, on a
 2-core shared VM whose speed swings by half from minute to minute: the three optimizers run
 seed by seed so that a slow spell slows all three). 20x would need the objective and the
-optimizer together under 1.6 us an evaluation. Compiled without numba's zero-divisor check
-(``error_model="numpy"``), LLVM sums the threat term's samples in vector registers and the
-kernel takes 1.4 us; but how it groups the sums depends on the LLVM version (numba 0.60 and
-0.68 give costs that differ in the last bit), so it is not done: a plan must not depend on which
-supported numba runs it.
+optimizer together under 1.5 us an evaluation, less than the objective alone takes.
+
+The threat term is strict IEEE arithmetic, as every kernel is: a segment's ten ratios are worked
+out in one loop with no zero-divisor check (its divisors are bounded away from 0), which LLVM
+runs in vector registers, and summed in order in a second. With ``fastmath`` LLVM would also
+regroup the sums, which is faster still but gives costs that differ in the last bit between
+numba versions and CPUs.
 """
 
 from __future__ import annotations

@@ -98,13 +98,17 @@ def draw_wind(base_wind, ss: np.random.SeedSequence) -> tuple[float, float, floa
     return (scale * (c * e - s * n), scale * (s * e + c * n), scale * u)
 
 
+#: A threat's limit is a margin of 0 m from its edge: its relative margin is taken against this, m.
+BINDING_THREAT_SCALE_M = 100.0
+
+
 def binding_limit(verdict):
-    """The limits-table row with the least relative margin, and that margin (margin / limit; threats: / 100 m)."""
+    """The limits-table row with the least relative margin, and that margin (margin / limit; 0-m limits: / 100 m)."""
     best, best_rel = None, math.inf
     for row in verdict.limits:
         if row.margin is None or not math.isfinite(row.margin):
             continue
-        rel = row.margin / (abs(row.limit) if row.limit else 100.0)
+        rel = row.margin / (abs(row.limit) if row.limit else BINDING_THREAT_SCALE_M)
         if rel < best_rel:
             best, best_rel = row, rel
     return best, best_rel

@@ -302,13 +302,15 @@ def envelope_check(flight: Flight, env) -> EnvelopeCheck:
     if speed[i] > env.max_speed:
         out.append(Violation("speed", float(speed[i] - env.max_speed), "m/s", i, _at(p, i),
                              f"flew at {speed[i]:.1f} m/s at t = {t[i]:.1f} s at {_fmt(p[i])}, "
-                             f"{_small(speed[i] - env.max_speed)} m/s above the envelope's {env.max_speed:g} m/s"))
+                             f"{_small(speed[i] - env.max_speed)} m/s above the envelope's {env.max_speed:g} m/s"
+                             f"{_spells(speed > env.max_speed, t, speed, 'm/s')}"))
     i = int(np.argmax(tilt))
     if tilt[i] > env.max_tilt:
         over = math.degrees(tilt[i] - env.max_tilt)
         out.append(Violation("tilt", over, "deg", i, _at(p, i),
                              f"tilted {math.degrees(tilt[i]):.1f} deg at t = {t[i]:.1f} s at {_fmt(p[i])}, "
-                             f"{_small(over)} deg beyond the envelope's {math.degrees(env.max_tilt):g} deg"))
+                             f"{_small(over)} deg beyond the envelope's {math.degrees(env.max_tilt):g} deg"
+                             f"{_spells(tilt > env.max_tilt, t, np.degrees(tilt), 'deg')}"))
     if longest > env.max_saturation_s:
         out.append(Violation("saturation", longest - env.max_saturation_s, "s", start, _at(p, start),
                              f"a motor stayed at full throttle for {longest:.1f} s from t = {t[start]:.1f} s at "
@@ -318,6 +320,26 @@ def envelope_check(flight: Flight, env) -> EnvelopeCheck:
                              f"needs {needed:.1f} Wh of {env.battery_wh:g} Wh usable with a "
                              f"{100 * env.battery_reserve:g} % reserve ({flight.energy_wh:.1f} Wh flown)"))
     return EnvelopeCheck(speed, tilt, float(dt[saturated].sum()), longest, start, needed, tuple(out))
+
+
+#: Spells listed in a violation's message; the rest are counted.
+SPELLS_LISTED = 4
+
+
+def _spells(over: np.ndarray, t: np.ndarray, value: np.ndarray, unit: str) -> str:
+    """``over the limit in 2 spells: 1.2-3.6 s (peak 41.0 deg), …``, or "" for a single spell.
+
+    ``over`` marks the samples beyond the limit and ``value`` is the quantity in ``unit``. The
+    violation itself gives the worst sample; a sign-off needs every time the flight went past.
+    """
+    edges = np.diff(np.concatenate(([0], over.astype(np.int8), [0])))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    if len(starts) < 2:
+        return ""
+    listed = [f"{t[a]:.1f}-{t[b - 1]:.1f} s (peak {value[a:b].max():.1f} {unit})"
+              for a, b in zip(starts[:SPELLS_LISTED], ends[:SPELLS_LISTED])]
+    more = f" and {len(starts) - SPELLS_LISTED} more" if len(starts) > SPELLS_LISTED else ""
+    return f"; over the limit in {len(starts)} spells: {', '.join(listed)}{more}"
 
 
 def _longest_run(mask: np.ndarray, t: np.ndarray) -> tuple[float, int]:

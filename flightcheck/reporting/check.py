@@ -195,6 +195,20 @@ def map_figure(scenario, tracks: dict[str, np.ndarray]):
     return fig
 
 
+def _along(main: np.ndarray, s: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Distance along ``main (n, 3)`` (``s (n,)``, m) of the main track's point nearest each of ``points (k, 3)``, horizontally."""
+    out = np.empty(len(points))
+    for a in range(0, len(points), 512):  # bounded memory on long logs
+        chunk = points[a:a + 512, :2]
+        d2 = ((chunk[:, None, :] - main[None, :, :2]) ** 2).sum(axis=2)
+        out[a:a + 512] = s[d2.argmin(axis=1)]
+    return out
+
+
+#: The ceiling is drawn when it is at most this many times the tracks' height range above their top.
+CEILING_IN_VIEW = 0.5
+
+
 def profile_figure(scenario, tracks: dict[str, np.ndarray]):
     """Altitude along the main track with the terrain under it, the clearance floor, the ceiling and the threats.
 
@@ -202,6 +216,11 @@ def profile_figure(scenario, tracks: dict[str, np.ndarray]):
     radius R reaches ``zc + sqrt(R² - d²)`` where the track passes at horizontal distance d
     from its centre; a cylinder spans every altitude over its disc. Each zone is drawn as its
     band (floor to ceiling, over the terrain for an AGL band) where the track is over its polygon.
+    The other tracks are drawn at the distance along the main track of its point nearest each of
+    theirs, so that each of their points stands over the terrain it is drawn over (they are
+    longer or shorter than the main track, and drawn against their own distance they would drift
+    away from it). The altitude axis spans the tracks and the terrain; a ceiling far above them
+    is named in the legend and left out of view.
 
     Parameters and result as for :func:`map_figure`.
     """
@@ -212,7 +231,11 @@ def profile_figure(scenario, tracks: dict[str, np.ndarray]):
     ground = scenario.terrain.height(dense[:, 0], dense[:, 1])
     s = _distance(dense)
     bottom = float(np.nanmin(ground)) - 10.0
-    top = max(scenario.limits.ceiling, float(max(np.nanmax(p[:, 2]) for p in tracks.values()))) + 15.0
+    highest = max(float(np.nanmax(ground)) + scenario.limits.min_clearance,
+                  float(max(np.nanmax(p[:, 2]) for p in tracks.values())))
+    ceiling = scenario.limits.ceiling
+    ceiling_in_view = ceiling <= highest + CEILING_IN_VIEW * (highest - bottom)
+    top = max(ceiling, highest) + 15.0 if ceiling_in_view else highest + 0.12 * (highest - bottom)
     for k, th in enumerate(scenario.threats):
         d = np.hypot(dense[:, 0] - th.center[0], dense[:, 1] - th.center[1])
         over = d < th.radius
@@ -239,10 +262,15 @@ def profile_figure(scenario, tracks: dict[str, np.ndarray]):
     ax.fill_between(s, bottom, ground, color=F.COLOURS["terrain"], alpha=0.4, lw=0, label="terrain")
     ax.plot(s, ground + scenario.limits.min_clearance, **dict(LIMIT_STYLE, ls=":"),
             label=f"clearance floor (+{scenario.limits.min_clearance:g} m)")
-    ax.axhline(scenario.limits.ceiling, **LIMIT_STYLE, label=f"ceiling ({scenario.limits.ceiling:g} m)")
+    if ceiling_in_view:
+        ax.axhline(ceiling, **LIMIT_STYLE, label=f"ceiling ({ceiling:g} m)")
+    else:
+        ax.plot([], [], **LIMIT_STYLE, label=f"ceiling ({ceiling:g} m, above the view)")
     for name, p in tracks.items():
         d = _densify(p, 2.0)
-        ax.plot(_distance(d), d[:, 2], label=name, **TRACK_STYLES.get(name, {}))
+        along = s if p is main else _along(dense, s, d)
+        label = name if p is main else f"{name} (at the nearest {_legend_name(main_name)} point)"
+        ax.plot(along, d[:, 2], label=label, **TRACK_STYLES.get(name, {}))
     ax.set_xlim(0, s[-1] if s[-1] > 0 else 1.0)  # a track that stays at one point has no length to spread over
     ax.set_ylim(bottom, top)
     ax.set_xlabel(f"distance along the {_legend_name(main_name)} track (m)")
@@ -380,11 +408,11 @@ def battery_figure(flight, envelope):
         ax.axvline(t[below[0]], color=F.COLOURS["limit"], lw=0.8, ls=":",
                    label=f"into the reserve at t = {t[below[0]]:.0f} s")
     if left[-1] < 0:
-        text = f"{-left[-1]:.1f} Wh short at landing"
+        text = f"{-left[-1]:.1f} Wh short by the end of the flight"
     elif left[-1] < reserve:
-        text = f"{left[-1]:.1f} Wh left at landing, {reserve - left[-1]:.1f} Wh into the reserve"
+        text = f"{left[-1]:.1f} Wh left at the end of the flight, {reserve - left[-1]:.1f} Wh into the reserve"
     else:
-        text = f"{left[-1]:.1f} Wh left at landing"
+        text = f"{left[-1]:.1f} Wh left at the end of the flight"
     ax.annotate(text,
                 # below and to the left: a draining battery's curve runs above its end
                 (t[-1], left[-1]), xytext=(-8, -6), textcoords="offset points", ha="right", va="top", fontsize=8,
@@ -513,7 +541,7 @@ def banner_html(result) -> str:
     -------
     str
     """
-    from flightcheck.montecarlo import binding_limit
+    from flightcheck.montecarlo import BINDING_THREAT_SCALE_M, binding_limit
 
     v = result.verdict
     study = result.wind_study
@@ -522,17 +550,18 @@ def banner_html(result) -> str:
     if study is not None:
         w = study.worst
         lines.append(f"<b>Wind study:</b> {esc(study.summary())}. The limits table and the figures show draw "
-                     f"{w.index}, the worst (steady wind {esc(_wind_text(w.wind))} m/s E, N, U).")
+                     f"{w.index}, the worst (steady wind {esc(_wind_text(w.wind))} m/s E, N, U, the way the air moves).")
     # the study's own "k of K" violation is the line above: give the worst draw's reason
     reasons = [x for x in v.violations if x.constraint != "wind"] if study is not None else list(v.violations)
     if reasons:
         more = f" (and {len(v.violations) - 1} more, listed under the limits table)" if len(v.violations) > 1 else ""
-        lines.append(f"<b>First reason:</b> {esc(reasons[0].message)}{esc(more)}")
+        lines.append(f"<b>Why:</b> {esc(reasons[0].message)}{esc(more)}")
     row, _ = binding_limit(v)
     if row is not None:
         lines.append(f"<b>Binding limit:</b> {esc(row.constraint)}, margin {esc(_num(row.margin))} {esc(row.unit)} "
                      f"({esc(_num(row.worst))} {esc(row.unit)} reached, limit {_bound(row)} {esc(_num(row.limit))} "
-                     f"{esc(row.unit)}); {esc(row.where)}")
+                     f"{esc(row.unit)}); {esc(row.where)}. (Binding: the least margin for the size of its limit, "
+                     f"a threat's margin taken against {BINDING_THREAT_SCALE_M:g} m.)")
     elif not v.limits:
         lines.append(_NO_TABLE_TRACK if v.stage == "track" else "Not flown: there is no limits table without a flight.")
     word, cls = ("FEASIBLE", "holds") if ok else ("INFEASIBLE", "fails")
@@ -634,14 +663,16 @@ def reproducibility_html(scenario, result) -> str:
     seeds = doc.get("seeds") or {}
     run = [("flightcheck version", doc["version"]), ("scenario", doc["scenario"]),
            ("scenario source", doc["scenario_source"]), ("scenario SHA-256", doc["scenario_sha256"]),
-           ("algorithm", doc["algorithm"]), ("planner seed", seeds.get("planner", doc["seed"])),
+           *((("algorithm", doc["algorithm"]),) if doc.get("subject") is None else ()),
+           ("planner seed" if doc.get("subject") is None else "seed", seeds.get("planner", doc["seed"])),
            ("wind-draw seed", _seed_text(seeds.get("wind"))), ("gust seed", _seed_text(seeds.get("gusts"))),
-           ("steady wind E, N, U (m/s)", "—" if doc["wind"] is None else ", ".join(f"{c:g}" for c in doc["wind"])),
+           ("steady wind E, N, U (m/s, the way the air moves)", "—" if doc["wind"] is None else ", ".join(f"{c:g}" for c in doc["wind"])),
            ("turbulence", doc["turbulence"] or "—"),
            ("frame", "local metres (no geo frame)" if doc.get("frame") is None else doc["frame"]["name"]),
            ("terrain", doc["terrain"]["exactness"]),
            ("libraries", ", ".join(f"{k} {v}" for k, v in (doc.get("versions") or {}).items() if v)),
-           ("command (the CLI's N = 30, T = 200)", _replay_command(doc, scenario))]
+           ("command to run it again" + (" (the CLI plans with N = 30, T = 200)" if doc.get("subject") is None else ""),
+            _replay_command(doc, scenario))]
     aircraft = []
     for key, value in (doc.get("aircraft") or {}).items():
         label, unit, scale = _ENVELOPE_FIELDS.get(key, (key, "", 1.0))

@@ -50,6 +50,22 @@ def test_each_envelope_threshold_is_a_violation_with_amount_and_place():
     assert calm.violations == () and calm.saturation_longest_s == 0.0
 
 
+def test_a_tilt_violation_lists_every_spell_past_the_limit_not_only_the_worst():
+    sc = flat_world()
+    env = FlightLimits.of(sc).aircraft
+    t, p, v = straight(sc, 5.0)
+    limit = np.degrees(env.max_tilt)
+    tilt = np.where((t > 1.2) & (t < 3.6), limit + 6.0, 0.0) + np.where((t > 15.0) & (t < 16.0), limit + 10.0, 0.0)
+    att = np.zeros((len(t), 3))
+    att[:, 1] = np.radians(tilt)
+    check = envelope_check(dataclasses.replace(logged(t, p, v), attitude=att), env)
+    (violation,) = [x for x in check.violations if x.constraint == "tilt"]
+    assert violation.amount == pytest.approx(10.0)  # the worst spell
+    assert "in 2 spells: 1.2-3.6 s (peak " + f"{limit + 6:.1f} deg), 15.0-16.0 s (peak {limit + 10:.1f} deg)" in violation.message
+    once = envelope_check(dataclasses.replace(logged(t, p, v), attitude=np.where(t[:, None] > 15.0, att, 0.0)), env)
+    assert "spells" not in once.violations[0].message
+
+
 def test_a_route_too_long_for_the_battery_is_infeasible_and_a_larger_battery_fixes_it():
     sc = flat_world()
     t, p, v = straight(sc, 10.0, duration=600.0)

@@ -2,6 +2,7 @@
 
 import importlib
 import json
+import dataclasses
 import math
 import re
 import sys
@@ -216,7 +217,7 @@ def test_the_check_page_of_a_flown_infeasible_check(scenario):
     page = check.check_report_html(scenario, result)
     assert_complete_check_page(page, result)
     # the first reason, and the violated row in red
-    assert "<b>First reason:</b> a motor stayed at full throttle" in page
+    assert "<b>Why:</b> a motor stayed at full throttle" in page
     assert "fails" in _limits_rows(page)["saturation"] and "binding" in _limits_rows(page)["saturation"]
     assert scenario.source_sha256 in page
 
@@ -230,7 +231,7 @@ def test_the_check_page_of_a_flown_feasible_check_names_the_binding_margin(scena
     assert_complete_check_page(page, result)
     row, _ = binding_limit(result.verdict)
     assert f"<b>Binding limit:</b> {row.constraint}, margin {row.margin:.2f} {row.unit}" in page
-    assert "binding" in _limits_rows(page)[row.constraint] and "First reason" not in page
+    assert "binding" in _limits_rows(page)[row.constraint] and "<b>Why:</b>" not in page
 
 
 def test_the_check_page_of_a_wind_study_shows_the_worst_draw(scenario):
@@ -246,7 +247,7 @@ def test_the_check_page_of_a_wind_study_shows_the_worst_draw(scenario):
     page = check.check_report_html(scenario, result)
     assert_complete_check_page(page, result)
     assert "feasible in 3 of 3 draws (95 % Wilson interval 0.44-1.00)" in page
-    assert "show draw 1, the worst (steady wind (4.0, 0.5, 0.0) m/s E, N, U)" in page
+    assert "show draw 1, the worst (steady wind (4.0, 0.5, 0.0) m/s E, N, U, the way the air moves)" in page
     assert "<h3>Wind draws" in page and "--wind-samples 3" in page
 
 
@@ -254,7 +255,7 @@ def test_the_check_page_of_an_unflown_infeasible_plan(scenario):
     page = check.check_report_html(scenario, _unflown_result(scenario, feasible=False))
     assert '<p class="verdict fails">INFEASIBLE</p>' in page
     assert "<b>threat</b>: inside T1 &lt;dome&gt;" in page and "infeasible: inside T1 &lt;dome&gt;" in page
-    assert "<b>First reason:</b> inside T1 &lt;dome&gt;" in page and "no limits table" in page
+    assert "<b>Why:</b> inside T1 &lt;dome&gt;" in page and "no limits table" in page
     assert "(1.000, 2.000, 3.000)" in page
     # no flight: map, profile and 3-D view; nothing drawn over time
     assert page.count("data:image/png;base64,") == 3
@@ -331,6 +332,25 @@ def test_zones_are_drawn_with_their_holes_on_the_map_and_in_the_profile():
     assert any(text.startswith("Z0: no-fly 'donut'") for text in labels)
     fig = check.profile_figure(sc, {"plan": track})
     assert "Z0 over the track" in [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+
+
+def test_the_profile_draws_each_track_over_the_terrain_it_flew_over_and_scales_to_the_tracks():
+    sc = Scenario.load("paper-case1")
+    flight = np.column_stack([np.linspace(200, 800, 301), np.full(301, 500.0), np.full(301, 60.0)])
+    # the plan wanders 100 m aside and back first: 200 m longer, ending where the flight ends
+    plan = np.array([[200.0, 500.0, 60.0], [200.0, 600.0, 60.0], [200.0, 500.0, 60.0], [800.0, 500.0, 80.0]])
+    ax = check.profile_figure(sc, {"flight": flight, "plan": plan}).axes[0]
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    drawn = lines["plan (at the nearest flown point)"]
+    assert np.max(drawn.get_xdata()) == pytest.approx(600.0, abs=2.1)  # not 800: its own length
+    assert np.interp(300.0, lines["flight"].get_xdata(), lines["flight"].get_ydata()) == 60.0
+    # the paper's 200 m ceiling is in view over tracks at 60-80 m ...
+    assert any(np.allclose(line.get_ydata(), 200.0) for line in ax.get_lines())
+    # ... a ceiling far above them is named, not drawn, and the view keeps to the tracks
+    high = sc.with_(limits=dataclasses.replace(sc.limits, ceiling=1500.0))
+    ax = check.profile_figure(high, {"flight": flight}).axes[0]
+    assert ax.get_ylim()[1] < 200.0
+    assert "ceiling (1500 m, above the view)" in [t.get_text() for t in ax.get_legend().get_texts()]
 
 
 def test_figures_drawn_in_a_forked_helper_make_the_same_page(scenario, monkeypatch):

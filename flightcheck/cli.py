@@ -453,9 +453,8 @@ def _cmd_plan(args) -> int:
     if args.encoding is not None and args.encoding not in ENCODINGS:
         raise InputError(f"--encoding: unknown encoding '{args.encoding}'; expected one of {', '.join(ENCODINGS)}")
     _warm_up(scenario, args.algorithm)
-    iterations = args.iterations if args.iterations is not None else (None if args.max_nfev else 200)
     res = plan(scenario, algorithm=args.algorithm, seed=args.seed, pop_size=args.pop_size,
-               iterations=iterations, max_nfev=args.max_nfev, encoding=args.encoding)
+               iterations=args.iterations, max_nfev=args.max_nfev, encoding=args.encoding)
     verdict = "feasible" if res.feasible else "INFEASIBLE"
     print(
         f"{scenario.name}: {res.algorithm} seed {res.seed} ({res.encoding} encoding): {verdict}, cost {res.cost:.4f}, "

@@ -65,4 +65,4 @@ def fly_stage(scenario, trajectory, limits, *, wind=None, turbulence: str | None
     t = time.perf_counter()
     flight = fly(scenario, trajectory, wind=wind, turbulence=turbulence, rng=rng, limits=limits)
     seconds = time.perf_counter() - t
-    return Stage("flight", flight, verify(scenario, flight), seconds)
+    return Stage("flight", flight, verify(scenario, flight, limits), seconds)

@@ -23,6 +23,8 @@ from planner.problem import PathProblem
 
 #: The name of the default pipeline, accepted wherever an algorithm name is.
 DEFAULT = "default"
+#: Iterations ``T`` of a run given no evaluation budget (the paper's).
+DEFAULT_ITERATIONS = 200
 #: Free waypoints of the coarse global searches, whose paths are lifted to the full problem.
 COARSE_WAYPOINTS = (2, 3)
 #: The coarse searches run SCHHO for this fraction of the global search's iterations.
@@ -228,7 +230,7 @@ def plan(
     algorithm: str = DEFAULT,
     seed=None,
     pop_size: int = 30,
-    iterations: int | None = 200,
+    iterations: int | None = None,
     max_nfev: int | None = None,
     encoding: str | None = None,
     callback=None,
@@ -244,8 +246,10 @@ def plan(
     seed : int, numpy.random.Generator or None
         The run's only source of randomness.
     pop_size, iterations, max_nfev : int
-        Population size ``N``, iteration limit ``T`` and evaluation budget (exact). For the
-        pipeline they set its global search (N, T) and the budget of each attempt.
+        Population size ``N``, iteration limit ``T`` and evaluation budget. Given a budget and
+        no ``iterations``, the run spends exactly the budget; given neither, ``T`` is
+        :data:`DEFAULT_ITERATIONS`. For the pipeline they set its global search (N, T) and its
+        whole budget.
     encoding : str, optional
         Default the scenario's ``[planning].encoding``.
     callback : callable, optional
@@ -263,6 +267,8 @@ def plan(
         For an unknown algorithm or a bad option.
     """
     check_algorithm(algorithm)
+    if iterations is None and max_nfev is None:
+        iterations = DEFAULT_ITERATIONS
     if algorithm == DEFAULT:
         return plan_default(scenario, seed=seed, pop_size=pop_size, iterations=iterations, max_nfev=max_nfev,
                             encoding=encoding, callback=callback)

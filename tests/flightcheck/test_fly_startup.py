@@ -67,3 +67,22 @@ def test_the_followers_terrain_lookup_is_bilinear_bit_for_bit_as_python_and_comp
         got = machine(c, ref, ter.elevation, 1, *state)
         assert np.array_equal(got, outer_step(*as_python, 1, *state), equal_nan=True)  # the commands too: the same bits
         assert got[0] == want or (math.isnan(got[0]) and math.isnan(want)), (x, y)
+
+
+def test_a_flight_is_judged_against_the_limits_it_was_flown_with(tmp_path):
+    import dataclasses
+
+    from flightcheck.limits import FlightLimits
+    from flightcheck.stages import fly_stage
+    from flightcheck.trajectory import Trajectory
+    from planner import Scenario
+
+    sc = Scenario.load("paper-case1")
+    t = np.linspace(0.0, 6.0, 61)
+    velocity = np.tile([2.0, -4.0 / 3.0, 2.0 / 3.0], (len(t), 1))
+    trajectory = Trajectory(t=t, p=sc.start + np.outer(t / 6.0, [12.0, -8.0, 4.0]), v=velocity, a=np.zeros_like(velocity))
+    shipped = FlightLimits.of(sc)
+    tiny = dataclasses.replace(shipped.aircraft, battery_wh=0.01)
+    stage = fly_stage(sc, trajectory, FlightLimits.of(sc, tiny))
+    assert "energy" in [v.constraint for v in stage.verdict.violations]
+    assert {r.constraint: r for r in stage.verdict.limits}["energy"].limit == 0.01

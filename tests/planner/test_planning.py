@@ -50,9 +50,11 @@ def test_every_encoding_plans(encoding):
 
 @pytest.mark.parametrize("algorithm", optimizers.names())
 def test_max_nfev_is_exact_through_plan(algorithm):
-    res = plan(Scenario.load("paper-case1"), algorithm=algorithm, seed=3, iterations=None, max_nfev=1234)
-    assert res.nfev == 1234 == res.history_nfev[-1]
-    assert [(s.name, s.algorithm, s.nfev, s.seed) for s in res.stages] == [("search", algorithm, 1234, 3)]
+    # a budget alone, as the README's API example gives it: no iteration limit stops it early
+    # (7 000 is more than 200 iterations of 30 spend)
+    res = plan(Scenario.load("paper-case1"), algorithm=algorithm, seed=3, max_nfev=7000)
+    assert res.nfev == 7000 == res.history_nfev[-1]
+    assert [(s.name, s.algorithm, s.nfev, s.seed) for s in res.stages] == [("search", algorithm, 7000, 3)]
 
 
 @pytest.mark.parametrize("max_nfev", [100, 1234])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -277,6 +278,18 @@ def _check_weather(args, flies: str | None) -> None:
     for option in ("--require", "--workers"):
         if option in given and args.wind_samples == 1:
             raise InputError(f"{option} is for a wind study: it needs --wind-samples K with K > 1")
+    if args.require < 1.0:
+        from flightcheck.stats import wilson_interval
+
+        K = args.wind_samples
+        best = wilson_interval(K, K)[0]
+        if best < args.require:
+            # K of K gives the lower bound K / (K + z^2): the fewest draws that can reach P
+            needed = math.ceil(args.require * 1.96**2 / (1.0 - args.require))
+            while wilson_interval(needed, needed)[0] < args.require:
+                needed += 1
+            raise InputError(f"--require {args.require:g} cannot be met with --wind-samples {K}: even {K} of {K} "
+                             f"feasible gives a 95 % lower bound of {best:.2f}; it needs at least {needed} draws")
 
 
 def _executor_options(parser) -> None:
@@ -289,8 +302,31 @@ def _executor_options(parser) -> None:
                         help="continue the batch in --output-dir: keep the recorded runs, run the missing ones")
 
 
+#: Options whose value is a vector that may start with a minus sign (``--wind -8,0,0``).
+_VECTOR_OPTIONS = ("--wind",)
+_NEGATIVE_VECTOR = re.compile(r"-[0-9.]")
+
+
+def _join_negative_vectors(argv: list[str]) -> list[str]:
+    """``--wind -8,0,0`` as ``--wind=-8,0,0``: argparse reads a value starting with ``-`` as an option.
+
+    A wind from the east is a negative east component, so the form the help text and the README
+    give must work as written.
+    """
+    out = []
+    i = 0
+    while i < len(argv):
+        if argv[i] in _VECTOR_OPTIONS and i + 1 < len(argv) and _NEGATIVE_VECTOR.match(argv[i + 1]):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
+    argv = _join_negative_vectors(sys.argv[1:] if argv is None else list(argv))
     debug = "--debug" in argv
     try:
         parser = build_parser()

@@ -325,6 +325,9 @@ def test_every_numeric_option_is_checked_when_parsed(capsys, monkeypatch, argv, 
     (["verify", "jacksboro", "jacksboro-mission.plan", "--no-fly", "--wind", "3,0,0", "--wind-samples", "5"],
      "--no-fly judges the subject as given: --wind, --wind-samples apply to a flight"),
     (["batch", "paper-case1", "--algorithms", ","], "--algorithms: expected names separated by commas"),
+    (["check", "paper-case1", "--wind-samples", "5", "--require", "0.9"],
+     "--require 0.9 cannot be met with --wind-samples 5: even 5 of 5 feasible gives a 95 % lower bound of 0.57; "
+     "it needs at least 35 draws"),
     (["functions", "--algorithms", " "], "--algorithms: expected names separated by commas"),
 ])
 def test_options_that_would_be_ignored_are_refused_before_any_work(capsys, tmp_path, argv, needle):
@@ -435,3 +438,14 @@ def test_fly_refuses_an_absurd_duration(capsys, tmp_path):
     path = _traj_csv(tmp_path, [(0.0, *start), (1e6, *start)])
     code, _, err = run(capsys, "fly", "paper-case1", str(path))
     assert code == 2 and "column 't' spans 1e+06 s; expected at most 7200 s" in err and "traj.csv" in err
+
+
+@pytest.mark.parametrize("command", [["check", "paper-case1"], ["fly", "paper-case1", "t.csv"],
+                                     ["verify", "jacksboro", "jacksboro-mission.plan"], ["batch", "paper-case1"]])
+def test_a_wind_from_the_east_is_given_as_the_help_writes_it(command):
+    from flightcheck import cli
+
+    # argparse alone reads "-8,0,0" as an option and refuses "--wind -8,0,0"
+    args = cli.build_parser().parse_args(cli._join_negative_vectors([*command, "--wind", "-8,0,0"]))
+    assert tuple(args.wind) == (-8.0, 0.0, 0.0)
+    assert cli._join_negative_vectors(["check", "x", "--wind", "-.5,1,0", "-h"]) == ["check", "x", "--wind=-.5,1,0", "-h"]

@@ -552,7 +552,7 @@ def _cmd_export(args) -> int:
     from flightcheck import missions
     from flightcheck.pipeline import verify_subject
     from flightcheck.plan_file import read_plan
-    from flightcheck.subject import Subject
+    from flightcheck.subject import Subject, load_subject
     from planner.scenario import Scenario
 
     scenario = Scenario.load(args.scenario, endpoints=False)
@@ -573,11 +573,6 @@ def _cmd_export(args) -> int:
         raise InputError(f"{args.plan}: waypoints[{i}] ({waypoints[i, 0]:.1f}, {waypoints[i, 1]:.1f}) is outside "
                          f"{scenario.name}'s map (x {x0:.1f} to {x1:.1f}, y {y0:.1f} to {y1:.1f} m): a plan of another "
                          f"scenario?")
-    # exported either way (the ground station may want to see it), but the exit status tells
-    verdict = verify_subject(scenario, Subject("path", str(args.plan), f"plan.json, {len(waypoints)} waypoints",
-                                               waypoints), fly=False).verdict
-    print(f"{scenario.name}: {args.plan}, {len(waypoints)} waypoints: "
-          f"{'feasible' if verdict.feasible else 'INFEASIBLE'}")
     zones = tuple(getattr(scenario, "zones", ()))
     circles = tuple(t for t in scenario.threats if t.shape == "cylinder")
     frame, terrain = scenario.frame, scenario.terrain
@@ -596,6 +591,15 @@ def _cmd_export(args) -> int:
     else:
         written = missions.write_kml(args.output, waypoints, frame)
     print(f"wrote {written} ({args.format}, {len(waypoints)} points, altitudes {args.altitude})")
+    # written either way (the ground station may want to see it), but the exit status tells; a
+    # mission is judged as read back, as `verify --no-fly` reads it: an RTL adds the way home
+    if args.format in ("qgc", "waypoints"):
+        subject = load_subject(written, scenario)
+    else:
+        subject = Subject("path", str(args.plan), f"plan.json, {len(waypoints)} waypoints", waypoints)
+    verdict = verify_subject(scenario, subject, fly=False).verdict
+    print(f"{scenario.name}: {subject.description}: {'feasible' if verdict.feasible else 'INFEASIBLE'}"
+          + ("" if verdict.feasible else f" ({verdict.first_reason()})"))
     return _exit_status(verdict.feasible, verdict.violations)
 
 

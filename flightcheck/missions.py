@@ -44,7 +44,8 @@ are measured from there); the first item is a takeoff at the start, then a waypo
 further point; the mission ends at the last waypoint (``end="waypoint"``, the default: nothing
 the checker has not seen is appended, the autopilot holds there), or appends ``NAV_LAND`` there
 (``end="land"``, a vertical descent) or ``RETURN_TO_LAUNCH`` (``end="rtl"``). Reading a written
-file back gives the same path in all three cases (up to the documented implicit descents).
+file back gives the same path (up to the documented implicit descents), and with ``end="rtl"``
+the level flight home after it, which ``flightcheck export`` judges too.
 """
 
 from __future__ import annotations

@@ -267,13 +267,25 @@ def test_export_chooses_how_the_mission_ends(tmp_path, capsys, site):
     assert code == 2 and "--end" in one_error_line(err) and not (tmp_path / "m.geojson").exists()
 
 
+def test_export_judges_the_mission_it_writes_with_its_way_home_as_verify_reads_it(tmp_path, capsys, site):
+    P = load_subject(MISSION, site).points
+    (tmp_path / "plan.json").write_text(json.dumps({"waypoints": P.tolist()}))
+    for end in ("waypoint", "rtl"):
+        code, out, err = run(["export", SITE, tmp_path / "plan.json", "--format", "qgc", "--end", end,
+                              "--output", tmp_path / f"{end}.plan"], capsys)
+        again, _, _ = run(["verify", SITE, tmp_path / f"{end}.plan", "--no-fly", "--output-dir", tmp_path / end], capsys)
+        assert code == again, (end, out, err)
+    # the flight home from the mission's far end is judged too
+    assert code == 1 and "INFEASIBLE" in out
+
+
 def test_export_judges_the_path_and_names_the_plan_when_it_is_off_the_map(tmp_path, capsys, site):
     P = load_subject(MISSION, site).points.copy()
     P[5, 2] = -5000.0  # under the ground: written (a ground station may want to see it), but exit 1
     (tmp_path / "deep.json").write_text(json.dumps({"waypoints": P.tolist()}))
     code, out, err = run(["export", SITE, tmp_path / "deep.json", "--format", "qgc", "--output", tmp_path / "d.plan"],
                          capsys)
-    assert code == 1 and "12 waypoints: INFEASIBLE" in out and "flightcheck: infeasible: " in err
+    assert code == 1 and "QGroundControl mission, 12 points: INFEASIBLE" in out and "flightcheck: infeasible: " in err
     assert (tmp_path / "d.plan").is_file()
     (tmp_path / "other.json").write_text(json.dumps({"waypoints": [[100.0, 500.0, 50.0], [1400.0, 500.0, 50.0]]}))
     code, _, err = run(["export", SITE, tmp_path / "other.json", "--format", "qgc", "--output", tmp_path / "o.plan"],

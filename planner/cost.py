@@ -15,6 +15,7 @@ from planner.constraints import (
     SCALAR_WEIGHT_LENGTH,
     SCALAR_WEIGHT_THREAT,
     N_CONSTRAINTS,
+    TOLERANCE,
     KernelWorld,
     _buffers,
     path_violations,
@@ -228,7 +229,8 @@ def evaluate_population(world: KernelWorld, P: np.ndarray, ends: np.ndarray | No
         inside = np.empty(pop)
         compiled(zone_kernel)(P, ends, world.zone_edges, world.zone_info, world.elevation, world.x_min, world.y_min,
                               world.cell_size, inside, _NO_SEGMENTS, _NO_SEGMENTS)
-        zone = inside / world.length_scale
+        # beyond TOLERANCE, as check() counts a zone crossing
+        zone = np.where(inside > TOLERANCE, inside, 0.0) / world.length_scale
     compiled(population_kernel)(P, ends, world.elevation, world.block_max, world.threat_center, world.threat_radius,
                                 world.threat_cylinder, world.threat_index, zone, world.scalars, out_cost, out_terms,
                                 out_violations)

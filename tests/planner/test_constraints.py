@@ -724,3 +724,16 @@ def test_violations_come_worst_first_within_each_constraint():
         amounts = [v.amount for v in of(r, name)]
         assert len(amounts) == 2 and amounts == sorted(amounts, reverse=True), (name, amounts)
     assert [v.constraint for v in r.violations] == sorted((v.constraint for v in r.violations), key=CONSTRAINTS.index)
+
+
+def test_a_zone_grazed_within_tolerance_is_no_violation_to_the_optimizers_either():
+    from planner.zones import Zone
+
+    box = Zone((np.array([[400.0, 400.0], [600.0, 400.0], [600.0, 600.0], [400.0, 600.0]]),), floor=0.0,
+               ceiling=500.0, name="box")
+    sc = make_world().with_(zones=(box,))
+    column = CONSTRAINTS.index("zone")
+    for depth, counted in ((1e-10, False), (1e-6, True)):
+        path = np.array([[100.0, 500.0, 50.0], [400.0 + depth, 500.0, 50.0], [100.0, 520.0, 50.0]])
+        v = population_violations(sc, path[None])[0, column]
+        assert (v > 0) == counted == any(x.constraint == "zone" for x in check(sc, path).violations), depth

@@ -177,7 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     fl = sub.add_parser("fly", help="fly a trajectory CSV in JSBSim and verify the flown track")
     fl.add_argument("scenario", help="built-in name or a scenario .toml file")
-    fl.add_argument("trajectory", type=Path, help="CSV with at least t,x,y,z (velocity and acceleration derived if absent)")
+    fl.add_argument("trajectory", type=Path,
+                    help="trajectory CSV (at least t,x,y,z; velocity and acceleration derived if absent), or the "
+                         ".json smooth --output writes")
     fl.add_argument("--output", type=Path, default=None, help="write the flight log (CSV) here")
     fl.add_argument("--wind", type=_vector3, default=None, help=WIND_HELP + " (default: the scenario's)")
     fl.add_argument("--turbulence", choices=TURBULENCE, default=None)
@@ -649,7 +651,7 @@ def _cmd_fly(args) -> int:
     from planner.scenario import Scenario
 
     scenario = Scenario.load(args.scenario)
-    trajectory = check_flight_time(Trajectory.read_csv(args.trajectory), args.trajectory)
+    trajectory = check_flight_time(Trajectory.read(args.trajectory), args.trajectory)
     offset = math.dist(trajectory.p[0], scenario.start)  # no overflow warning for a point at 1e308
     if offset > START_TOLERANCE:
         raise InputError(f"{args.trajectory}: first row ({', '.join(f'{c:.1f}' for c in trajectory.p[0])}) is "

@@ -129,6 +129,12 @@ def _read_subject(path: Path, scenario) -> Subject:
     if suffix == ".json":
         if _is_geojson(path):
             return _mission_subject(path, ".geojson", scenario)
+        if _is_trajectory_json(path):
+            from flightcheck.trajectory import Trajectory, check_flight_time
+
+            traj = check_flight_time(Trajectory.read_json(path), path)
+            return Subject("trajectory", str(path), f"trajectory, {len(traj.t)} samples over {traj.duration:.1f} s",
+                           traj.p, times=traj.t, trajectory=traj)
         from flightcheck.plan_file import read_plan
 
         W = read_plan(path)
@@ -161,6 +167,17 @@ def _is_geojson(path: Path) -> bool:
     except InputError:  # not JSON at all: the plan reader says why
         return False
     return isinstance(doc, dict) and doc.get("type") in ("Feature", "FeatureCollection", "LineString")
+
+
+def _is_trajectory_json(path: Path) -> bool:
+    """Whether ``path`` is the JSON form of a trajectory (``smooth --output x.json``): an object with ``columns``."""
+    from planner.files import parse_json, read_text
+
+    try:
+        doc = parse_json(read_text(path, "subject"), str(path), "subject")
+    except InputError:
+        return False  # read_plan names the problem
+    return isinstance(doc, dict) and "columns" in doc and "waypoints" not in doc
 
 
 def _header(path: Path) -> list[str]:

@@ -169,6 +169,11 @@ class Trajectory:
 
         return cls.from_dict(parse_json(_read_text(path), str(path), "trajectory"), source=str(path))
 
+    @classmethod
+    def read(cls, path: str | os.PathLike) -> Trajectory:
+        """Read a trajectory in either of the forms ``flightcheck smooth --output`` writes: JSON for ``.json``, else CSV."""
+        return cls.read_json(path) if Path(path).suffix.lower() == ".json" else cls.read_csv(path)
+
     def to_csv_text(self) -> str:
         """CSV text with header ``t,x,y,z,vx,vy,vz,ax,ay,az`` (s, m, m/s, m/s²), shortest round-trip floats."""
         buf = io.StringIO()

@@ -106,3 +106,19 @@ def test_cli_smooth_bad_dt_exits_2(capsys, tmp_path):
     path = write_plan(tmp_path, [[100.0, 500.0, 55.7], [1300.0, 100.0, 63.8]])
     code, out, err = run(capsys, "smooth", "paper-case1", path, "--dt", "0")
     assert code == 2 and "argument --dt: must be a number in [0.001, 10] s" in err
+
+
+def test_the_json_trajectory_smooth_writes_is_flown_and_verified(tmp_path, capsys):
+    from flightcheck.cli import main
+    from flightcheck.trajectory import Trajectory
+    from planner import Scenario
+
+    sc = Scenario.load("paper-case1")
+    t = np.linspace(0.0, 6.0, 61)
+    velocity = np.tile([2.0, -4.0 / 3.0, 2.0 / 3.0], (len(t), 1))
+    written = Trajectory(t=t, p=sc.start + np.outer(t / 6.0, [12.0, -8.0, 4.0]), v=velocity,
+                         a=np.zeros_like(velocity)).to_json(tmp_path / "short.json")
+    assert main(["fly", "paper-case1", str(written), "--output", str(tmp_path / "flight.csv")]) in (0, 1)
+    assert (tmp_path / "flight.csv").is_file()
+    assert main(["verify", "paper-case1", str(written), "--no-fly", "--output-dir", str(tmp_path / "v")]) in (0, 1)
+    assert "trajectory, 61 samples over 6.0 s" in capsys.readouterr().out

@@ -453,6 +453,9 @@ def _from_dict(doc: dict, source: str, base_dir: Path, endpoints: bool = True) -
         battery_reserve=(r.number(ft, "battery_reserve", "[flight].battery_reserve", lo=0, hi=1, hi_open=True)
                          if "battery_reserve" in ft else None),
     )
+    if frame is not None and "geodetic_origin" in ft:
+        raise r.fail("[flight].geodetic_origin", "is for a map without a geo frame: this map's frame places JSBSim "
+                     "at the start's own latitude and longitude; remove the key", list(flight.geodetic_origin))
     lat, lon = flight.geodetic_origin
     if not (-90 < lat < 90 and -180 <= lon <= 180):
         raise r.fail("[flight].geodetic_origin", "must be [latitude in (-90, 90), longitude in [-180, 180]] degrees", [lat, lon])

@@ -287,6 +287,11 @@ def test_an_agl_threat_off_the_map_is_an_error(dem):
     assert "[[threats]][0].lat_lon_alt" in msg and 'altitude_ref = "agl" has no terrain' in msg
 
 
+def test_a_geodetic_origin_on_a_map_with_a_geo_frame_is_refused_not_ignored(dem):
+    msg = error_of(site(dem, threats="\n[flight]\ngeodetic_origin = [10.0, 20.0]\n"))
+    assert "[flight].geodetic_origin is for a map without a geo frame" in msg
+
+
 # --------------------------------------------------------------------------- the follower's start
 
 

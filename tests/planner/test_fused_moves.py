@@ -3,8 +3,10 @@
 import numpy as np
 import pytest
 
-from planner.optimizers.hho import (_explore_trials, _levy_trials, eq11_explore, eq12_mean_position,
-                                    eq17_levy_jump)
+from planner._jit_cache import compiled
+from planner.optimizers.hho import (_explore_trials, _hawk_moves, _levy_trials, eq9_escape_energy, eq11_explore,
+                                    eq12_mean_position, eq13_soft_besiege, eq16_hard_besiege, eq17_levy_jump,
+                                    eq17_soft_dive, eq20_hard_dive)
 from planner.optimizers.sca import sine_cosine_move
 
 
@@ -41,6 +43,33 @@ def test_explore_matches_eq11(seed):
 
 
 @pytest.mark.parametrize("seed", range(5))
+def test_the_besiege_moves_match_eq9_to_eq20(seed):
+    # the equation functions are what a reader edits: the compiled moves must be them
+    rng = np.random.default_rng(seed)
+    N, D = 80, 12
+    lower, upper = _box(rng, D)
+    X = lower + rng.random((N, D)) * (upper - lower)
+    target = lower + rng.random(D) * (upper - lower)
+    frac = float(rng.uniform(0.3, 0.5))  # |E| up to 1.0-1.4: every strategy and some exploring
+    draws = rng.random(3 * N)
+    trial, E, x_mean, dive = np.zeros((N, D)), np.empty(N), np.empty(D), np.empty(N, dtype=bool)
+    explored = compiled(_hawk_moves)(X, draws, frac, target, lower, upper, trial, E, x_mean, dive)
+    e = eq9_escape_energy(2.0 * draws[:N] - 1.0, frac)  # Eq. 10's E0 from the same draws
+    J = 2.0 * (1.0 - draws[N:2 * N])  # Eq. 15
+    escapes, soft, besieged = draws[2 * N:] >= 0.5, np.abs(e) >= 0.5, np.abs(e) < 1.0
+    assert np.array_equal(E, e) and explored == np.count_nonzero(~besieged)
+    assert np.array_equal(x_mean, eq12_mean_position(X)) and np.array_equal(dive, besieged & ~escapes)
+    moves = {"Eq. 13": (escapes & soft, eq13_soft_besiege(X, target, e, J)),
+             "Eq. 16": (escapes & ~soft, eq16_hard_besiege(X, target, e)),
+             "Eq. 17": (~escapes & soft, eq17_soft_dive(X, target, e, J)),
+             "Eq. 20": (~escapes & ~soft, eq20_hard_dive(x_mean, target, e, J))}
+    for name, (which, moved) in moves.items():
+        rows = which & besieged
+        assert rows.any(), name
+        assert np.array_equal(trial[rows], _clip(moved, lower, upper)[rows]), name
+
+
+@pytest.mark.parametrize("seed", range(5))
 def test_levy_matches_eq17(seed):
     rng = np.random.default_rng(seed)
     N, D = 30, 12
@@ -64,3 +93,21 @@ def test_sine_cosine_matches_array_form(low, high):
     expected = X + 0.7 * wave * np.abs(r3 * dest - X)
     got = sine_cosine_move(X, dest, 0.7, np.random.default_rng(11), scale_low=low, scale_high=high)
     assert np.array_equal(got, expected)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_schhos_compiled_sine_cosine_trials_match_eq25(seed):
+    from planner.optimizers.schho import _sca_trials, eq25_sca_step, eq27_sca_amplitude
+
+    rng = np.random.default_rng(seed)
+    N, D = 30, 12
+    lower, upper = _box(rng, D)
+    X = lower + rng.random((N, D)) * (upper - lower)
+    best = X[3].copy()
+    amplitude = eq27_sca_amplitude(float(rng.random()))
+    expected = _clip(eq25_sca_step(X, best, amplitude, np.random.default_rng(21)), lower, upper)
+    draw = np.random.default_rng(21)  # the draws SCHHO.iterate takes, in its order
+    r7, r8, r9 = draw.uniform(0.0, 2.0 * np.pi, X.shape), draw.uniform(-2.0, 2.0, X.shape), draw.random(X.shape)
+    out = np.empty_like(X)
+    compiled(_sca_trials)(X, best, amplitude, r7, r8, r9, lower, upper, out)
+    assert np.array_equal(out, expected)

@@ -29,7 +29,7 @@ class RunSeeds:
     planner : int
         Seed of the optimizer's Generator (``np.random.default_rng(planner)``).
     wind : numpy.random.SeedSequence
-        Draws the sample's steady wind (batch ``--wind-speed``).
+        Draws the steady wind of each wind sample (``--wind-samples``: the base wind turned and scaled).
     gusts : numpy.random.SeedSequence
         Drives the follower's gust model.
     """

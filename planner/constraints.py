@@ -1018,7 +1018,8 @@ class Violation:
     position : tuple of float or None
         ``(x, y, z)`` where it happens (the worst point), m.
     message : str
-        A sentence for people, e.g. ``"clearance 12.3 m below the 20 m floor at segment 3 …"``.
+        A sentence for people, e.g. ``"segment 3 passes 7.7 m above the terrain (61.0 m) at (640.2,
+        410.7, 68.7), 12.3 m below the 20 m clearance floor"``.
     """
 
     constraint: str

@@ -183,7 +183,8 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument("--output", type=Path, default=None, help="write the flight log (CSV) here")
     fl.add_argument("--wind", type=_vector3, default=None, help=WIND_HELP + " (default: the scenario's)")
     fl.add_argument("--turbulence", choices=TURBULENCE, default=None)
-    fl.add_argument("--seed", type=_number("--seed", positive=False), default=0, help="seed of the gusts (default 0)")
+    fl.add_argument("--seed", type=_number("--seed", positive=False), default=1,
+                    help="the gusts of check/verify --seed N (default 1): flies check's trajectory.csv as check flew it")
 
     fn = sub.add_parser("functions", help="the benchmark-function study (Table 3)")
     fn.add_argument("--dims", type=_int_list, default=[30, 50], help="dimensions, comma-separated (default 30,50)")
@@ -656,8 +657,10 @@ def _cmd_fly(args) -> int:
     if offset > START_TOLERANCE:
         raise InputError(f"{args.trajectory}: first row ({', '.join(f'{c:.1f}' for c in trajectory.p[0])}) is "
                          f"{offset:.1f} m from the scenario's start; expected within {START_TOLERANCE:g} m")
+    from flightcheck.seeds import RunSeeds
+
     flown = fly_stage(scenario, trajectory, FlightLimits.of(scenario), wind=args.wind, turbulence=args.turbulence,
-                      rng=args.seed)
+                      rng=RunSeeds.of_check(args.seed).gusts)
     flight, verdict = flown.output, flown.verdict
     if args.output is not None:
         flight.write_csv(args.output)

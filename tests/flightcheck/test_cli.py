@@ -449,3 +449,18 @@ def test_a_wind_from_the_east_is_given_as_the_help_writes_it(command):
     args = cli.build_parser().parse_args(cli._join_negative_vectors([*command, "--wind", "-8,0,0"]))
     assert tuple(args.wind) == (-8.0, 0.0, 0.0)
     assert cli._join_negative_vectors(["check", "x", "--wind", "-.5,1,0", "-h"]) == ["check", "x", "--wind=-.5,1,0", "-h"]
+
+
+def test_fly_with_checks_seed_flies_checks_trajectory_as_check_flew_it(tmp_path, capsys):
+    from flightcheck import cli
+
+    out = tmp_path / "out"
+    assert cli.main(["check", "paper-case1", "--turbulence", "moderate", "--seed", "3", "--output-dir", str(out)]) in (0, 1)
+    again = tmp_path / "again.csv"
+    assert cli.main(["fly", "paper-case1", str(out / "trajectory.csv"), "--turbulence", "moderate", "--seed", "3",
+                     "--output", str(again)]) in (0, 1)
+    assert again.read_text() == (out / "flight.csv").read_text()
+    other = tmp_path / "other.csv"
+    cli.main(["fly", "paper-case1", str(out / "trajectory.csv"), "--turbulence", "moderate", "--seed", "4",
+              "--output", str(other)])
+    assert other.read_text() != again.read_text()

@@ -179,11 +179,12 @@ class Terrain:
         """What the clearance checks are exact with respect to, as one sentence for a verdict.
 
         ``"exact w.r.t. the terrain grid (10 m cells)"``, or for a resampled DEM ``"exact
-        w.r.t. the resampled grid (75 m cells), not the source raster: <resampled_from>"``.
+        w.r.t. the resampled grid (75 m cells), not the source raster: <resampled_from>; …"``.
         """
         if self.resampled_from:
             return (f"exact w.r.t. the resampled grid ({self.cell_size:g} m cells), not the source raster: "
-                    f"{self.resampled_from}")
+                    f"{self.resampled_from}; the DEM's own height error is not in the margins (allow for it in "
+                    f"[limits].min_clearance)")
         return f"exact w.r.t. the terrain grid ({self.cell_size:g} m cells)"
 
 

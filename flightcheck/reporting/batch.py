@@ -135,6 +135,8 @@ def fig_best_paths_map(scenarios, cells, algorithms, protocols):
                 w = _best_waypoints(recs)
                 ax.plot(w[:, 0], w[:, 1], "-o", ms=2, lw=1.2, color=colours[a], label=a)
         F.start_goal(ax, sc, size=7, labels=False)
+    # the legend's own entry: a dome's footprint is not where it can be flown through, only under
+    axes[0][0].plot([], [], color="red", lw=0.8, label="threat's ground footprint (a dome's top can be flown over)")
     axes[0][0].legend(fontsize=7, loc="best")
     return fig
 
@@ -202,7 +204,7 @@ def convergence_curves(recs, points: int = 120):
 
     Returns
     -------
-    grid, mean, q25, q75 : ndarray, shape (points,)
+    grid, median, q25, q75 : ndarray, shape (points,)
         ``grid`` spans 0 to the largest nfev of the runs. Each run's stored history is a step
         function of nfev; before a run's first point it has no value (NaN).
     """
@@ -217,21 +219,22 @@ def convergence_curves(recs, points: int = 120):
         M[k, ok] = hv[idx[ok]]
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # columns before any run's first point are all NaN
-        mean = np.nanmean(M, axis=0)
-        q25, q75 = np.nanpercentile(M, [25, 75], axis=0)
-    return grid, mean, q25, q75
+        # the median, not the mean: an infeasible run's penalty (10 and more) would lift a mean
+        # above its own interquartile band
+        q25, median, q75 = np.nanpercentile(M, [25, 50, 75], axis=0)
+    return grid, median, q25, q75
 
 
 def _convergence(ax, recs, colour, label, floor: float = 0.0) -> None:
-    """Mean best-so-far (line) and interquartile band of ``recs``, on a log axis, clipped below at ``floor``."""
-    g, mean, lo, hi = convergence_curves(recs)
-    ax.plot(g, np.maximum(mean, floor), color=colour, lw=1.2, label=label)
+    """Median best-so-far (line) and interquartile band of ``recs``, on a log axis, clipped below at ``floor``."""
+    g, median, lo, hi = convergence_curves(recs)
+    ax.plot(g, np.maximum(median, floor), color=colour, lw=1.2, label=label)
     ax.fill_between(g, np.maximum(lo, floor), np.maximum(hi, floor), color=colour, alpha=0.15, lw=0)
     ax.set_yscale("log")
 
 
 def fig_convergence(scenarios, cells, algorithms, protocols):
-    """Fig. 8: mean best-so-far cost against evaluations, with the interquartile band over runs."""
+    """Fig. 8: median best-so-far cost against evaluations, with the interquartile band over runs."""
     colours = _colours(algorithms)
     fig, axes, panels = _scenario_panels(scenarios, protocols)
     for ax, sc, p in panels:
@@ -242,7 +245,7 @@ def fig_convergence(scenarios, cells, algorithms, protocols):
         ax.set_xlabel("evaluations (nfev)", fontsize=8)
         ax.set_ylabel("best cost so far", fontsize=8)
     axes[0][0].legend(fontsize=7)
-    fig.suptitle("mean best-so-far cost (line) and interquartile range over runs (band)", fontsize=10)
+    fig.suptitle("median best-so-far cost (line) and interquartile range over runs (band)", fontsize=10)
     return fig
 
 
@@ -611,10 +614,10 @@ def _function_panels(records, algorithms, variant, dim, suptitle: str):
 
 
 def fig_function_convergence(records, algorithms, variant, dim):
-    """Figs. A1, A2: mean best-so-far value of each benchmark function against evaluations."""
+    """Figs. A1, A2: median best-so-far value of each benchmark function against evaluations."""
     colours = _colours(algorithms)
     fig, panels = _function_panels(records, algorithms, variant, dim, f"{variant} functions, n = {dim}: "
-                                   "mean best-so-far (line), interquartile range (band)")
+                                   "median best-so-far (line), interquartile range (band)")
     for ax, recs in panels:
         for a, rs in recs.items():
             # the optimum is 0: clip where a log axis still has room

@@ -564,6 +564,13 @@ def banner_html(result) -> str:
                      f"a threat's margin taken against {BINDING_THREAT_SCALE_M:g} m.)")
     elif not v.limits:
         lines.append(_NO_TABLE_TRACK if v.stage == "track" else "Not flown: there is no limits table without a flight.")
+    if result.subject is not None and result.subject.notes:
+        lines.append("<b>Not judged:</b> " + esc("; ".join(n.rstrip(".") for n in result.subject.notes)) + ".")
+    if result.wind is not None and result.limits is not None:
+        speed = float(np.hypot(result.wind[0], result.wind[1]))
+        if speed > result.limits.aircraft.max_speed:
+            lines.append(f"<b>Wind:</b> the steady wind, {speed:.1f} m/s, is faster than the aircraft's top speed "
+                         f"({result.limits.aircraft.max_speed:g} m/s): it cannot hold position against it.")
     word, cls = ("FEASIBLE", "holds") if ok else ("INFEASIBLE", "fails")
     body = "".join(f"<p>{line}</p>" for line in lines)
     return f'<div class="banner {cls}"><p class="verdict {cls}">{word}</p>{body}</div>'
@@ -727,7 +734,9 @@ def _figures(scenario, result) -> list[tuple[str, object, str]]:
         traj = None if result.smoothing is None else result.smoothing.trajectory
         figs.append(("Flight against the envelope",
                      lambda: envelope_figure(scenario, result.flight, env, traj, result.limits.cruise_speed),
-                     f"Orange: what was flown; blue: what the trajectory asked; red: the aircraft's limits. {draw}"))
+                     f"Orange: what was flown; blue: what the trajectory asked; red: the aircraft's limits. Speed, tilt and "
+                     f"motor saturation are judged (the limits table); the climb and descent rates are the "
+                     f"controller's set-point caps, drawn but not judged. {draw}"))
         figs.append(("Battery", lambda: battery_figure(result.flight, env),
                      f"Usable energy minus what the motors drew; the flight must land above the reserve. {draw}"))
     if result.flight is not None:

@@ -353,6 +353,15 @@ def test_the_profile_draws_each_track_over_the_terrain_it_flew_over_and_scales_t
     assert "ceiling (1500 m, above the view)" in [t.get_text() for t in ax.get_legend().get_texts()]
 
 
+def test_the_banner_says_when_the_wind_is_faster_than_the_aircraft(scenario):
+    import dataclasses
+
+    result = _flown_result(scenario, saturate=False)
+    assert "faster than the aircraft" not in check.banner_html(result)
+    gale = dataclasses.replace(result, wind=(15.0, 5.0, 0.0))
+    assert "the steady wind, 15.8 m/s, is faster than the aircraft's top speed (14 m/s)" in check.banner_html(gale)
+
+
 def test_figures_drawn_in_a_forked_helper_make_the_same_page(scenario, monkeypatch):
     result = _flown_result(scenario, saturate=False)
     monkeypatch.setattr(check, "_cores", lambda: 1)

@@ -100,6 +100,9 @@ def test_verify_flies_the_built_in_mission_and_writes_what_a_gcs_and_qgis_read(t
     np.testing.assert_allclose(np.c_[x, y, alt], flown, atol=0.01)
     page = (tmp_path / "report.html").read_text()
     assert "FEASIBLE" in page and "Z0" in page and "jacksboro-mission.plan" in page
+    # what the verdict leaves out is said beside it, not only in the details
+    banner = page[page.index('class="banner'):page.index("</div>", page.index('class="banner'))]
+    assert "<b>Not judged:</b>" in banner and "way home" in banner
 
 
 @pytest.mark.slow

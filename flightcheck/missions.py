@@ -64,6 +64,7 @@ import numpy as np
 
 from planner.errors import InputError
 from planner.files import atomic_write_text, parse_json, read_head, read_text
+from planner.scenario import MAX_MAGNITUDE
 from planner.threats import Threat
 from planner.zones import Zone
 
@@ -1280,8 +1281,10 @@ def _read_track_csv(path: Path, frame):
             except (IndexError, ValueError):
                 raise InputError(f"{path}: line {lines[r + 1]} column {names[c]} must be a number, got "
                                  f"{json.dumps(row[i].strip() if i < len(row) else '')[:40]}") from None
-            if not math.isfinite(v) or abs(v) > 1e12:
-                raise InputError(f"{path}: line {lines[r + 1]} column {names[c]} must be a finite number, got {v:g}")
+            # the bound of every number a trajectory or plan holds; not on t: a logger's clock may be Unix time
+            if not math.isfinite(v) or (c > 0 and abs(v) > MAX_MAGNITUDE):
+                raise InputError(f"{path}: line {lines[r + 1]} column {names[c]} must be a finite number"
+                                 f"{'' if c == 0 else f' of at most {MAX_MAGNITUDE:g} in size'}, got {v:g}")
             M[r, c] = v
     t = M[:, 0]
     dt = np.diff(t)

@@ -640,6 +640,7 @@ def test_csv_tracks(tmp_path):
         ("t,x,y,z\n0,1,2,3\n0,2,3,4\n", r"line 3: t must increase"),
         ("t,x,y,z\n0,1,2,3\n1,2,oops,4\n", r"line 3 column y must be a number"),
         ("t,x,y,z\n0,1,2,3\n", r"at least 2 samples"),
+        ("t,x,y,z\n0,1,2,3\n1,2e9,3,4\n", r"line 3 column x must be a finite number of at most 1e\+09 in size"),
     ):
         bad = tmp_path / "bad.csv"
         bad.write_text(text)

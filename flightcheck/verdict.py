@@ -68,6 +68,8 @@ class Limit:
     unit : str
     where : str
         When and where the worst value was reached.
+    position : tuple of 3 floats or None
+        Where, ``(x, y, z)`` in m (None for a whole-flight quantity such as the energy).
     """
 
     constraint: str
@@ -76,10 +78,12 @@ class Limit:
     margin: float | None
     unit: str
     where: str = ""
+    position: tuple | None = None
 
     def to_dict(self) -> dict:
         return {"constraint": self.constraint, "limit": _finite(self.limit), "worst": _finite(self.worst),
-                "margin": _finite(self.margin), "unit": self.unit, "where": self.where}
+                "margin": _finite(self.margin), "unit": self.unit, "where": self.where,
+                "position": None if self.position is None else [float(c) for c in self.position]}
 
 
 def _finite(x):
@@ -366,21 +370,25 @@ def flight_limits_table(scenario, flight: Flight, report: CheckReport, envelope:
         found = [v for v in report.violations if v.constraint == kind]
         return max(found, key=lambda v: v.amount) if found else None
 
+    def at(i: int):
+        return _at(p, i) if 0 <= i < len(t) else None
+
     rows = [Limit("clearance", lim.min_clearance, report.min_clearance, report.min_clearance - lim.min_clearance, "m",
-                  f"at {_fmt(report.min_clearance_position)}")]
+                  f"at {_fmt(report.min_clearance_position)}", report.min_clearance_position)]
     for k, th in enumerate(scenario.threats):
         # the margin exactly along the track, as the metrics give it; the closest sample says when
         i = int(np.argmin(_threat_distance(th, p)))
         margin = report.threat_margins[k]
-        rows.append(Limit(f"threat T{k}", 0.0, margin, margin, "m", f"{th.describe()}; closest {when(i)}"))
+        rows.append(Limit(f"threat T{k}", 0.0, margin, margin, "m", f"{th.describe()}; closest {when(i)}", at(i)))
     for k, zone in enumerate(getattr(scenario, "zones", ())):
         from planner.zones import margin as zone_margin
 
         d = zone_margin(zone, p, scenario.terrain)  # distance outside the prism (negative inside), m
         i = int(np.argmin(d))
-        rows.append(Limit(f"zone Z{k}", 0.0, float(d[i]), float(d[i]), "m", f"{zone.describe()}; closest {when(i)}"))
+        rows.append(Limit(f"zone Z{k}", 0.0, float(d[i]), float(d[i]), "m", f"{zone.describe()}; closest {when(i)}",
+                          at(i)))
     i = int(np.argmax(p[:, 2]))
-    rows.append(Limit("ceiling", lim.ceiling, float(p[i, 2]), lim.ceiling - float(p[i, 2]), "m", when(i)))
+    rows.append(Limit("ceiling", lim.ceiling, float(p[i, 2]), lim.ceiling - float(p[i, 2]), "m", when(i), at(i)))
     for kind, limit, reached, index, where in (
             ("max_climb", _limit_degrees(lim.max_climb), report.max_climb_deg, report.max_climb_index,
              report.max_climb_position),
@@ -389,30 +397,31 @@ def flight_limits_table(scenario, flight: Flight, report: CheckReport, envelope:
         v = worst_violation(kind)
         if v is not None:
             # the margin is the violation's amount to the bit, and its sentence says over which window
-            rows.append(Limit(kind, limit, limit + v.amount, -v.amount, "deg", v.message))
+            rows.append(Limit(kind, limit, limit + v.amount, -v.amount, "deg", v.message, v.position))
         elif math.isfinite(reached):
             # a climb is measured over a window (from its first sample, placed at its middle); a turn at a sample
-            at = (f"window from t = {t[index]:.1f} s, centred at {_fmt(where)}" if kind == "max_climb"
-                  else f"t = {t[index]:.1f} s at {_fmt(where)}")
-            rows.append(Limit(kind, limit, reached, limit - reached, "deg", at))
+            said = (f"window from t = {t[index]:.1f} s, centred at {_fmt(where)}" if kind == "max_climb"
+                    else f"t = {t[index]:.1f} s at {_fmt(where)}")
+            rows.append(Limit(kind, limit, reached, limit - reached, "deg", said, where))
         else:
             rows.append(Limit(kind, limit, None, None, "deg",
                               "not measured: the track is shorter than a window" if kind == "max_climb"
                               else "not measured: no two windows with a heading"))
     i = int(np.argmax(envelope.speed))
     rows.append(Limit("speed", env.max_speed, float(envelope.speed[i]), env.max_speed - float(envelope.speed[i]),
-                      "m/s", when(i)))
+                      "m/s", when(i), at(i)))
     i = int(np.argmax(envelope.tilt))
     rows.append(Limit("tilt", _limit_degrees(env.max_tilt), math.degrees(envelope.tilt[i]),
-                      _limit_degrees(env.max_tilt) - math.degrees(envelope.tilt[i]), "deg", when(i)))
+                      _limit_degrees(env.max_tilt) - math.degrees(envelope.tilt[i]), "deg", when(i), at(i)))
     rows.append(Limit("saturation", env.max_saturation_s, envelope.saturation_longest_s,
                       env.max_saturation_s - envelope.saturation_longest_s, "s",
-                      when(envelope.saturation_start) if envelope.saturation_start >= 0 else "never at full throttle"))
+                      when(envelope.saturation_start) if envelope.saturation_start >= 0 else "never at full throttle",
+                      at(envelope.saturation_start)))
     rows.append(Limit("energy", env.battery_wh, envelope.energy_needed_wh, env.battery_wh - envelope.energy_needed_wh,
                       "Wh", f"{flight.energy_wh:.1f} Wh flown + {100 * env.battery_reserve:g} % reserve"))
     goal_distance = float(np.linalg.norm(p[-1] - scenario.goal))
     rows.append(Limit("goal", GOAL_TOLERANCE, goal_distance, GOAL_TOLERANCE - goal_distance, "m",
-                      f"{flight.end.value} at t = {t[-1]:.1f} s"))
+                      f"{flight.end.value} at t = {t[-1]:.1f} s", at(len(t) - 1)))
     return tuple(rows)
 
 

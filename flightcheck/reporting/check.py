@@ -582,12 +582,15 @@ _NO_TABLE_TRACK = ("A flown log of positions only (no attitude, motors or power)
                    "battery table; the violations follow.")
 
 
-def limits_table_html(verdict) -> str:
+def limits_table_html(verdict, frame=None) -> str:
     """Every row of ``verdict.limits`` as a table: violated rows in red, the binding row highlighted.
 
     Parameters
     ----------
     verdict : flightcheck.verdict.Verdict
+    frame : planner.geo.Frame, optional
+        A geo site's frame: each row's place is given in latitude and longitude too, as the
+        ground station shows the mission.
 
     Returns
     -------
@@ -606,11 +609,23 @@ def limits_table_html(verdict) -> str:
         violated = row.margin is not None and row.margin < 0
         status = ("violated" if violated else "ok") + (", binding" if row is binding else "")
         measures = _MEASURES.get(row.constraint.split()[0], "")
-        rows.append([row.constraint, measures, f"{_bound(row)} {_num(row.limit)}", _num(row.worst), _num(row.margin),
-                     row.unit, status, row.where])
+        cells = [row.constraint, measures, f"{_bound(row)} {_num(row.limit)}", _num(row.worst), _num(row.margin),
+                 row.unit, status, row.where]
+        if frame is not None:
+            cells.append(_lat_lon(frame, row.position))
+        rows.append(cells)
         classes.append(" ".join(c for c in ("fails" if violated else "", "binding" if row is binding else "") if c))
-    return table(("constraint", "measures", "limit", "worst reached", "margin", "unit", "status", "where / when"),
-                 rows, classes, text_columns=(1, 5, 6, 7))
+    heads = ("constraint", "measures", "limit", "worst reached", "margin", "unit", "status", "where / when")
+    if frame is None:
+        return table(heads, rows, classes, text_columns=(1, 5, 6, 7))
+    return table((*heads, "lat, lon (deg)"), rows, classes, text_columns=(1, 5, 6, 7, 8))
+
+
+def _lat_lon(frame, position) -> str:
+    if position is None:
+        return ""
+    lat, lon = frame.to_latlon(position[0], position[1])
+    return f"{float(lat):.6f}, {float(lon):.6f}"
 
 
 #: Envelope fields as the reproducibility table shows them: label, unit, conversion.
@@ -835,7 +850,7 @@ def check_report_html(scenario, result) -> str:
     sections = [
         f"<p>{esc(scenario.description)}</p>",
         banner_html(result),
-        f"<h2>Limits</h2>{scope}{limits_table_html(v)}"
+        f"<h2>Limits</h2>{scope}{limits_table_html(v, scenario.frame)}"
         f"<p class=\"note\">Terrain clearance and AGL zone bands are {esc(scenario.terrain.grid_statement())}.</p>",
         (f"<h2>Violations</h2><ul>{violations}</ul>" if violations
          else f"<p>No constraint is violated by what was {_legend_name(_main_track(_tracks(result))[0])}.</p>"),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -103,6 +104,10 @@ def test_verify_flies_the_built_in_mission_and_writes_what_a_gcs_and_qgis_read(t
     # what the verdict leaves out is said beside it, not only in the details
     banner = page[page.index('class="banner'):page.index("</div>", page.index('class="banner'))]
     assert "<b>Not judged:</b>" in banner and "way home" in banner
+    # on a geo site each limit's place is in latitude and longitude too, as the ground station shows it
+    assert "lat, lon (deg)" in page and re.search(r'<td class="text">36\.[0-9]{6}, -84\.[0-9]{6}</td>', page)
+    rows = {r["constraint"]: r for r in doc["limits"]}
+    assert rows["energy"]["position"] is None and len(rows["clearance"]["position"]) == 3
 
 
 @pytest.mark.slow

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import re
 import sys
 from pathlib import Path
@@ -379,8 +380,18 @@ _OUTPUTS = {
 }
 
 
+#: The input file of each command that reads one, which its output must not replace.
+_INPUTS = {"smooth": "plan", "fly": "trajectory", "export": "plan", "verify": "subject"}
+#: The files a batch or a function study writes in its folder (besides figures/).
+_BATCH_FILES = ("batch.json", "results.jsonl", "summary.csv", "summary.json", "report.md", "report.html")
+
+
 def _check_outputs(args) -> None:
-    """InputError unless the command's output file or folder can be written: before any work is done."""
+    """InputError unless the command's output file or folder can be written: before any work is done.
+
+    Also refused before any work: an output that would replace the command's own input, and a
+    folder standing where an output file goes.
+    """
     attr, option, kind = _OUTPUTS.get(args.command, (None, None, None))
     path = getattr(args, attr, None) if attr else None
     if path is None:
@@ -392,8 +403,22 @@ def _check_outputs(args) -> None:
         if not path.name:
             raise InputError(f"{path}: {option} has no file name; expected a file such as plan.json")
         _check_folder(path.parent, option, path)
+        targets = [path]
     else:
         _check_folder(path, option, path)
+        from flightcheck.pipeline import OUTPUT_FILES
+
+        targets = [path / name for name in (OUTPUT_FILES if args.command in ("check", "verify") else _BATCH_FILES)]
+        for target in targets:
+            if target.is_dir():
+                raise InputError(f"{target}: is a folder where {args.command} writes a file; remove it or choose "
+                                 f"another {option}")
+    source = getattr(args, _INPUTS.get(args.command, ""), None)
+    if source is not None and Path(source).exists():
+        same = [t for t in targets if t.exists() and os.path.samefile(t, source)]
+        if same:
+            raise InputError(f"{source}: {args.command} would write over its own input ({option} {path}); copy it "
+                             f"elsewhere or choose another {option}")
 
 
 def _check_folder(folder: Path, option: str, shown: Path) -> None:
@@ -555,7 +580,7 @@ def _cmd_export(args) -> int:
     from flightcheck import missions
     from flightcheck.pipeline import verify_subject
     from flightcheck.plan_file import read_plan
-    from flightcheck.subject import Subject, load_subject
+    from flightcheck.subject import Subject, mission_subject
     from planner.scenario import Scenario
 
     scenario = Scenario.load(args.scenario, endpoints=False)
@@ -582,7 +607,9 @@ def _cmd_export(args) -> int:
     if args.format == "qgc":
         from flightcheck.pipeline import note_fence_left_out
 
-        zones, left_out = missions.fence_zones(waypoints, zones)
+        # an RTL flies home level from the last waypoint: the fence must let that leg through too
+        flown = waypoints if args.end != "rtl" else np.vstack([waypoints, [*waypoints[0, :2], waypoints[-1, 2]]])
+        zones, left_out = missions.fence_zones(flown, zones)
         note_fence_left_out(left_out, args.output.name)
         written = missions.write_qgc_plan(args.output, waypoints, frame, terrain, altitude=args.altitude, zones=zones,
                                           circles=circles, cruise_speed=scenario.flight.cruise_speed, end=args.end)
@@ -597,7 +624,8 @@ def _cmd_export(args) -> int:
     # written either way (the ground station may want to see it), but the exit status tells; a
     # mission is judged as read back, as `verify --no-fly` reads it: an RTL adds the way home
     if args.format in ("qgc", "waypoints"):
-        subject = load_subject(written, scenario)
+        # by the format written, not the file's name: Mission Planner users save .txt
+        subject = mission_subject(Path(written), ".plan" if args.format == "qgc" else ".waypoints", scenario)
     else:
         subject = Subject("path", str(args.plan), f"plan.json, {len(waypoints)} waypoints", waypoints)
     verdict = verify_subject(scenario, subject, fly=False).verdict

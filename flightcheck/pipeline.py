@@ -452,9 +452,9 @@ def note_fence_left_out(zones, file_name: str) -> None:
     import sys
 
     for z in zones:
-        print(f"flightcheck: note: zone {z.describe()} is not in {file_name}'s geofence: the path passes through "
-              f"its outline (under, over or through a hole), which a fence, from the ground up and without holes, "
-              f"would forbid", file=sys.stderr)
+        print(f"flightcheck: note: zone {z.describe()} is not in {file_name}'s geofence: the path crosses its "
+              f"outline (on a feasible path: under or over its band, or through a hole), which a fence, from the "
+              f"ground up and without holes, would forbid", file=sys.stderr)
 
 
 #: Every file :func:`write_outputs` may write.

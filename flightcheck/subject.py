@@ -26,7 +26,7 @@ import numpy as np
 
 from planner.errors import InputError
 
-__all__ = ["KINDS", "Subject", "load_subject"]
+__all__ = ["KINDS", "Subject", "load_subject", "mission_subject"]
 
 KINDS = ("path", "trajectory", "flight", "track")
 
@@ -125,10 +125,10 @@ def _read_subject(path: Path, scenario) -> Subject:
                          f"plan.json, a trajectory or flight CSV, or a PX4 .ulg log")
     suffix = path.suffix.lower()
     if suffix in (".plan", ".waypoints", ".geojson", ".ulg"):
-        return _mission_subject(path, suffix, scenario)
+        return mission_subject(path, suffix, scenario)
     if suffix == ".json":
         if _is_geojson(path):
-            return _mission_subject(path, ".geojson", scenario)
+            return mission_subject(path, ".geojson", scenario)
         if _is_trajectory_json(path):
             from flightcheck.trajectory import Trajectory, check_flight_time
 
@@ -202,10 +202,14 @@ def _csv_subject(path: Path, scenario) -> Subject:
         traj = check_flight_time(Trajectory.read_csv(path), path)
         return Subject("trajectory", str(path), f"trajectory, {len(traj.t)} samples over {traj.duration:.1f} s",
                        traj.p, times=traj.t, trajectory=traj)
-    return _mission_subject(path, ".csv", scenario)
+    return mission_subject(path, ".csv", scenario)
 
 
-def _mission_subject(path: Path, suffix: str, scenario) -> Subject:
+def mission_subject(path: Path, suffix: str, scenario) -> Subject:
+    """The subject of a mission or flown-track file ``path`` read as the format ``suffix`` names, whatever its name.
+
+    ``suffix`` is ``.plan``, ``.waypoints``, ``.geojson``, ``.ulg`` or ``.csv``.
+    """
     from flightcheck import missions
 
     frame = scenario.frame

@@ -402,3 +402,37 @@ def test_a_zone_the_path_flies_over_is_not_written_as_a_fence_it_would_breach(tm
     code, _, err = run(["verify", sc, tmp_path / "out" / "mission.plan", "--no-fly", "--output-dir", tmp_path / "b"],
                        capsys)
     assert code == 0, err
+
+
+def test_no_command_writes_over_its_own_input_or_stops_halfway_at_a_folder(tmp_path, capsys, site):
+    out = tmp_path / "out"
+    out.mkdir()
+    mine = out / "mission.plan"  # where a user edits and re-verifies the file verify wrote
+    shutil.copy(builtin_subject(MISSION), mine)
+    before = mine.read_bytes()
+    code, _, err = run(["verify", SITE, mine, "--no-fly", "--output-dir", out], capsys)
+    assert code == 2 and "would write over its own input" in one_error_line(err) and mine.read_bytes() == before
+    P = load_subject(MISSION, site).points
+    plan = tmp_path / "plan.json"
+    plan.write_text(json.dumps({"waypoints": P.tolist()}))
+    code, _, err = run(["export", SITE, plan, "--format", "qgc", "--output", plan], capsys)
+    assert code == 2 and "would write over its own input" in one_error_line(err) and "waypoints" in plan.read_text()
+    blocked = tmp_path / "blocked"
+    (blocked / "report.html").mkdir(parents=True)
+    code, _, err = run(["verify", SITE, MISSION, "--no-fly", "--output-dir", blocked], capsys)
+    assert code == 2 and "is a folder where verify writes a file" in one_error_line(err)
+    assert sorted(p.name for p in blocked.iterdir()) == ["report.html"]
+
+
+def test_export_reads_back_by_the_format_it_wrote_and_fences_the_way_home(tmp_path, capsys, site, monkeypatch):
+    P = load_subject(MISSION, site).points
+    plan = tmp_path / "plan.json"
+    plan.write_text(json.dumps({"waypoints": P.tolist()}))
+    code, out, err = run(["export", SITE, plan, "--format", "waypoints", "--output", tmp_path / "mission.txt"], capsys)
+    assert code == 0 and "Mission Planner mission, 12 points: feasible" in out, err
+    fenced = []
+    real = missions.fence_zones
+    monkeypatch.setattr(missions, "fence_zones", lambda points, zones: fenced.append(np.array(points)) or real(points, zones))
+    run(["export", SITE, plan, "--format", "qgc", "--end", "rtl", "--output", tmp_path / "rtl.plan"], capsys)
+    # the fence is chosen for the path with its level flight home
+    assert fenced[0].shape == (len(P) + 1, 3) and np.array_equal(fenced[0][-1], [*P[0, :2], P[-1, 2]])

@@ -56,6 +56,10 @@ COLUMNS = (
 UNITS = dict(zip(COLUMNS, ("s", "m", "m", "m", "m/s", "m/s", "m/s", "rad", "rad", "rad", "m", "m",
                            "-", "-", "-", "-", "m", "m", "m", "m", "W")))
 #: The arrays of a :class:`Flight` and the columns each one fills, in :data:`COLUMNS` order.
+#: The columns a flown log must give a number for at every sample: what the verdict judges (the
+#: terrain, the reference and the tracking error may be unknown, NaN, off the map or for a log).
+FINITE_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "motor1", "motor2", "motor3", "motor4",
+                  "power_w")
 _FIELDS = {
     "t": ("t",), "p": ("x", "y", "z"), "v": ("vx", "vy", "vz"), "attitude": ("roll", "pitch", "yaw"),
     "agl": ("agl",), "terrain": ("terrain",), "motors": ("motor1", "motor2", "motor3", "motor4"),
@@ -181,6 +185,7 @@ class Flight:
                 raise InputError(f"{path}: first line: {exc}") from None
         if len(cols["t"]) == 0:
             raise InputError(f"{path}: no samples after the header")
+        _check_samples(cols, f"{path}: line", 2 + len(comments))
         return cls._from_columns(cols, FlightEnd.of(end) if end is not None else recorded,
                                  recorded_message.strip() if message is None else message)
 
@@ -198,6 +203,7 @@ class Flight:
         cols = dict_columns(d, COLUMNS, COLUMNS, source, nulls=True)
         if len(cols["t"]) == 0:
             raise InputError(f"{source}: no samples")
+        _check_samples(cols, f"{source}: index", 0)
         wall = d.get("wall_time_s")
         if wall is not None and (isinstance(wall, bool) or not isinstance(wall, (int, float)) or abs(wall) > 1e300):
             raise InputError(f"{source}: key 'wall_time_s' must be a number of seconds or null, got {wall!r:.40}")
@@ -210,3 +216,21 @@ class Flight:
         arrays = {f: cols[names[0]] if len(names) == 1 else np.column_stack([cols[n] for n in names])
                   for f, names in _FIELDS.items()}
         return cls(**arrays, end=end, message=message, wall_time=wall_time)
+
+
+def _check_samples(cols: dict, where: str, offset: int) -> None:
+    """InputError naming the sample (``where`` and its number from ``offset``) unless the log can be judged.
+
+    Every sample needs a number in :data:`FINITE_COLUMNS` (a NaN speed or power would pass every
+    envelope check unseen), and time must not go back.
+    """
+    for name in FINITE_COLUMNS:
+        bad = np.flatnonzero(~np.isfinite(cols[name]))
+        if bad.size:
+            raise InputError(f"{where} {int(bad[0]) + offset}: column '{name}' is not a finite number, got "
+                             f"{float(cols[name][bad[0]])!r}; a flown log needs one at every sample")
+    back = np.flatnonzero(np.diff(cols["t"]) < 0)
+    if back.size:
+        i = int(back[0]) + 1
+        raise InputError(f"{where} {i + offset}: column 't' goes back in time ({float(cols['t'][i])!r} s after "
+                         f"{float(cols['t'][i - 1])!r} s)")

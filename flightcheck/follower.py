@@ -317,6 +317,8 @@ def fly(
     if not machine:
         record_python(outer_step, (k + 1) * PYTHON_STEP_SECONDS)
     data = np.array(log, dtype=float)
+    if len(data) > 1 and not np.isfinite(data[-1, 1:10]).all():
+        data = data[:-1]  # the state that diverged past numbers: the end and its message say so
     steps = data[:, 0].astype(np.int64)
     p, v = data[:, 1:4], data[:, 4:7]
     r = reference[steps, :3]

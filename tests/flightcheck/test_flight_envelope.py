@@ -10,6 +10,7 @@ from flightcheck.flight import Flight, FlightEnd
 from flightcheck.limits import FlightLimits
 from flightcheck.verdict import envelope_check
 from planner import Scenario
+from planner.errors import InputError
 from tests.flightcheck.helpers import flat_world
 
 pytestmark = pytest.mark.jsbsim
@@ -141,3 +142,26 @@ def test_a_flight_that_diverged_on_its_first_step_is_a_verdict():
                  tracking_error=np.zeros(1), power=np.zeros(1), end=FlightEnd.DIVERGED, message="diverged at t = 0.0 s")
     verdict = verify(sc, one)
     assert not verdict.feasible and [v.constraint for v in verdict.violations][:1] == ["diverged"]
+
+
+@pytest.mark.parametrize("column, row, value, needle", [
+    ("power_w", 5, "nan", "line 7: column 'power_w' is not a finite number"),
+    ("roll", 3, "nan", "line 5: column 'roll' is not a finite number"),
+    ("z", 8, "inf", "line 10: column 'z' is not a finite number"),
+    ("t", 4, "0.0", "line 6: column 't' goes back in time"),
+])
+def test_a_flown_log_with_a_sample_it_cannot_judge_is_refused_not_passed(tmp_path, column, row, value, needle):
+    from flightcheck.cli import main
+
+    sc = Scenario.load("paper-case1")
+    t, p, v = straight(sc, 8.0, duration=10.0)
+    path = logged(t, p, v).write_csv(tmp_path / "flight.csv")
+    lines = path.read_text().splitlines()
+    header = lines[0].split(",")
+    cells = lines[row + 1].split(",")
+    cells[header.index(column)] = value
+    lines[row + 1] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError, match=needle):
+        Flight.read_csv(path)
+    assert main(["verify", "paper-case1", str(path), "--output-dir", str(tmp_path / "out")]) == 2

@@ -301,13 +301,15 @@ def load_dem(path: str | os.PathLike | list, cell_size: float | None = None, ori
         raise InputError(f"{name}: DEM must be a 2-D array, got shape {z.shape}")
     if not (np.issubdtype(z.dtype, np.integer) or np.issubdtype(z.dtype, np.floating)):  # complex: not heights
         raise InputError(f"{name}: DEM must hold real numbers, got dtype {z.dtype}")
-    z = z.astype(np.float64) * (1.0 if height_unit is None else _HEIGHT_UNITS[height_unit])
+    z = z.astype(np.float64)
     if geo is not None:
         z, nodata, geo_cell, geo_origin = geo["flip"](z), geo["nodata"], geo["cell_size"], geo["origin"]
-        if nodata is not None:
+        if nodata is not None:  # in the file's own unit, before any conversion
             z[np.isclose(z, nodata, rtol=1e-6) | (np.abs(z) > 1e30)] = np.nan
         cell_size = geo_cell if cell_size is None else cell_size
         origin = geo_origin if origin is None else origin
+    if height_unit is not None:
+        z *= _HEIGHT_UNITS[height_unit]
     if cell_size is None:
         raise InputError(f"{name}: [terrain].cell_size is required for a DEM without georeferencing")
     _fill(z, fill_nodata, name)

@@ -444,3 +444,15 @@ def test_a_resampled_grid_is_kept_and_read_back_bit_for_bit(geographic_tif, tmp_
     monkeypatch.setenv("FLIGHTCHECK_CACHE_DIR", str(tmp_path / "off"))
     load_dem(path)
     assert not (tmp_path / "off").exists()
+
+
+@pytest.mark.parametrize("crs", [None, "EPSG:32616"])
+def test_nodata_is_found_in_the_files_own_unit_before_heights_in_feet_are_converted(tmp_path, crs):
+    z = np.full((50, 60), 1000.0, dtype=np.float32)
+    z[10:15, 20:25] = -9999.0
+    path = write_tif(tmp_path / "voids_ft.tif", z, crs, from_origin(740_000.0, 4_060_000.0, 30.0, 30.0),
+                     nodata=-9999.0)
+    with pytest.raises(InputError, match="25 NaN or nodata element"):
+        load_dem(path, cell_size=None if crs else 30.0, height_unit="ft")
+    filled = load_dem(path, cell_size=None if crs else 30.0, height_unit="ft", fill_nodata=0.0)
+    assert np.nanmin(filled.elevation) >= 0.0

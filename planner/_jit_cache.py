@@ -311,7 +311,8 @@ def call(fn, *args, python_seconds: float = 0.0):
     import numpy as np
 
     start = time.perf_counter()
-    result = fn(*(memoryview(a) if isinstance(a, np.ndarray) else a for a in args))
+    # aligned: a memoryview cannot index the unaligned arrays a Dask worker may unpickle
+    result = fn(*(memoryview(np.require(a, requirements="A")) if isinstance(a, np.ndarray) else a for a in args))
     record_python(fn, time.perf_counter() - start)
     return result
 

@@ -186,21 +186,29 @@ def local_executor(workers: int, scenarios: dict | None = None, algorithms=None)
 def check_scheduler(address: str) -> None:
     """An :class:`InputError` unless ``address`` names a Dask scheduler this machine can reach.
 
-    Checked before a batch writes anything: a TCP address is parsed and its port tried once
-    (a refused or unknown host fails at once, not after the client's retries, and leaves no
-    half-built client to complain when it is collected); other schemes (``tls://``, ``ucx://``)
-    are left to the client.
+    Checked before a batch writes anything: the address must be ``tcp://HOST:PORT``; its port is
+    tried once (a refused or unknown host fails at once, not after the client's retries, and
+    leaves no half-built client to complain when it is collected), and then Dask's handshake,
+    within :data:`DASK_CONNECT_TIMEOUT` (a port that accepts and never answers, not a scheduler,
+    would hang the client for ever).
     """
+    import asyncio
     import socket
 
     try:
-        from distributed.comm import parse_address, parse_host_port
+        from distributed.comm import connect, parse_address, parse_host_port
     except ImportError:  # pragma: no cover - dask is a dependency
         raise InputError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from None
     try:
         scheme, location = parse_address(address)
-        if scheme != "tcp":
-            return
+    except (ValueError, TypeError) as exc:
+        raise InputError(f"--scheduler {address!r}: {exc}; expected tcp://HOST:PORT") from None
+    if scheme == "inproc" and _in_this_process(location):
+        return  # a LocalCluster(processes=False) of the calling program
+    if scheme != "tcp":
+        # tls needs certificates and ucx its own setup, which are not passed on
+        raise InputError(f"--scheduler {address!r}: {scheme}:// is not supported; expected tcp://HOST:PORT")
+    try:
         host, port = parse_host_port(location)
     except (ValueError, TypeError) as exc:
         raise InputError(f"--scheduler {address!r}: {exc}; expected tcp://HOST:PORT") from None
@@ -208,6 +216,27 @@ def check_scheduler(address: str) -> None:
         socket.create_connection((host, port), timeout=DASK_CONNECT_TIMEOUT).close()
     except OSError as exc:
         raise InputError(f"cannot connect to the Dask scheduler at {address}: {exc.strerror or exc}") from None
+
+    async def handshake():
+        comm = await asyncio.wait_for(connect(address, timeout=DASK_CONNECT_TIMEOUT), DASK_CONNECT_TIMEOUT)
+        await comm.close()
+
+    try:
+        asyncio.run(handshake())
+    except (OSError, asyncio.TimeoutError, ValueError) as exc:
+        raise InputError(f"{address} accepts connections but did not answer as a Dask scheduler within "
+                         f"{DASK_CONNECT_TIMEOUT:g} s ({type(exc).__name__}); expected tcp://HOST:PORT of a "
+                         f"`dask scheduler`") from None
+
+
+def _in_this_process(location: str) -> bool:
+    """Whether an in-process (``inproc://``) scheduler listens at ``location`` in this process."""
+    from distributed.comm.inproc import global_manager
+
+    try:
+        return global_manager.get_listener_for(location) is not None
+    except ValueError:
+        return False
 
 
 @contextlib.contextmanager

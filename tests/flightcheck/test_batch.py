@@ -167,14 +167,25 @@ def test_a_dask_cluster_gives_the_same_results(reference, tmp_path):
 
 @pytest.mark.dask
 @pytest.mark.parametrize("address,message", [("tcp://127.0.0.1:9", "cannot connect to the Dask scheduler"),
-                                             ("nohost", "expected tcp://HOST:PORT")])
+                                             ("nohost", "expected tcp://HOST:PORT"),
+                                             ("foo://bar", "foo:// is not supported"),
+                                             ("inproc://x", "inproc:// is not supported"),
+                                             ("tls://localhost:1", "tls:// is not supported"),
+                                             ("silent", "did not answer as a Dask scheduler")])
 def test_an_unreachable_scheduler_is_an_input_error_before_anything_is_written(tmp_path, monkeypatch, address,
                                                                                 message):
+    import socket
+
     monkeypatch.setattr(batch.executor, "DASK_CONNECT_TIMEOUT", 1.0)
     out = tmp_path / "out"
-    with pytest.raises(InputError, match=message):
-        run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), out, write_report=False,
-                  scheduler=address)
+    with socket.socket() as listener:  # accepts connections (the kernel does) and never answers
+        listener.bind(("127.0.0.1", 0))
+        listener.listen()
+        if address == "silent":
+            address = f"tcp://127.0.0.1:{listener.getsockname()[1]}"
+        with pytest.raises(InputError, match=message):
+            run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), out, write_report=False,
+                      scheduler=address)
     assert not out.exists()
 
 

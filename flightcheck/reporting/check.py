@@ -197,12 +197,9 @@ def map_figure(scenario, tracks: dict[str, np.ndarray]):
 
 def _along(main: np.ndarray, s: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Distance along ``main (n, 3)`` (``s (n,)``, m) of the main track's point nearest each of ``points (k, 3)``, horizontally."""
-    out = np.empty(len(points))
-    for a in range(0, len(points), 512):  # bounded memory on long logs
-        chunk = points[a:a + 512, :2]
-        d2 = ((chunk[:, None, :] - main[None, :, :2]) ** 2).sum(axis=2)
-        out[a:a + 512] = s[d2.argmin(axis=1)]
-    return out
+    from scipy.spatial import cKDTree
+
+    return s[cKDTree(main[:, :2]).query(points[:, :2])[1]]
 
 
 #: The ceiling is drawn when it is at most this many times the tracks' height range above their top.
@@ -481,11 +478,18 @@ def view3d_figure(scenario, tracks: dict[str, np.ndarray]):
     return fig
 
 
+#: The most points a track is densified to for the figures: a 1 km-high waypoint or a two-hour
+#: log at 2 m spacing would be millions.
+MAX_DENSE_POINTS = 20_000
+
+
 def _densify(p: np.ndarray, spacing: float) -> np.ndarray:
     # the terrain under a long straight leg has hills the waypoints alone would skip
     p = np.asarray(p, dtype=float)
     d = np.diff(p, axis=0)
-    n = np.maximum(1, np.ceil(np.linalg.norm(d, axis=1) / spacing).astype(int))
+    lengths = np.linalg.norm(d, axis=1)
+    spacing = max(spacing, float(lengths.sum()) / MAX_DENSE_POINTS)
+    n = np.maximum(1, np.ceil(lengths / spacing).astype(int))
     seg = np.repeat(np.arange(len(d)), n)  # each new point's segment, and its fraction along it
     frac = (np.arange(seg.size) - np.repeat(np.cumsum(n) - n, n) + 1) / n[seg]
     return np.concatenate([p[:1], p[seg] + frac[:, None] * d[seg]])

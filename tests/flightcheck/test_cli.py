@@ -464,3 +464,15 @@ def test_fly_with_checks_seed_flies_checks_trajectory_as_check_flew_it(tmp_path,
     cli.main(["fly", "paper-case1", str(out / "trajectory.csv"), "--turbulence", "moderate", "--seed", "4",
               "--output", str(other)])
     assert other.read_text() != again.read_text()
+
+
+def test_a_trajectory_longer_than_flightcheck_flies_is_refused_before_it_flies(tmp_path, capsys):
+    from flightcheck import cli
+
+    text = (Path(__file__).parents[2] / "planner" / "cases" / "paper-case1.toml").read_text()
+    slow = tmp_path / "slow.toml"
+    slow.write_text(text + "\n[flight]\ncruise_speed = 0.1\n")
+    code = cli.main(["check", str(slow), "--algorithm", "pso", "--output-dir", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert code == 2 and "the smoothed trajectory lasts" in err and "flies at most 2 h" in err
+    assert not (tmp_path / "out").exists()

@@ -369,3 +369,9 @@ def test_figures_drawn_in_a_forked_helper_make_the_same_page(scenario, monkeypat
     monkeypatch.setattr(check, "_cores", lambda: 2)
     monkeypatch.setenv("FLIGHTCHECK_START_METHOD", "fork")
     assert check.check_report_html(scenario, result) == alone
+
+
+def test_a_waypoint_a_million_kilometres_up_is_drawn_without_millions_of_points():
+    dense = check._densify(np.array([[100.0, 500.0, 55.7], [1300.0, 100.0, 1e9]]), 2.0)
+    assert len(dense) <= check.MAX_DENSE_POINTS + 1 and dense[-1, 2] == 1e9
+    assert len(check._densify(np.array([[0.0, 0.0, 0.0], [100.0, 0.0, 0.0]]), 2.0)) == 51  # short tracks as before

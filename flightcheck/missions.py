@@ -1292,6 +1292,9 @@ def _read_track_csv(path: Path, frame):
         j = int(np.argmax(dt <= 0))
         raise InputError(f"{path}: line {lines[j + 2]}: t must increase ({t[j]:g} then {t[j + 1]:g})")
     if geographic:
+        if frame is None:
+            raise InputError(f"{path}: a track in lat, lon, alt needs a scenario with a geo frame (a georeferenced "
+                             f"DEM or [geo].crs); give x, y, z in the scenario's metres instead")
         return t, _track_points(path, frame, M[:, 1], M[:, 2], M[:, 3], "row")
     if (np.abs(M[:, 3]) > _LARGEST_ALTITUDE).any():
         raise InputError(f"{path}: column z has an altitude beyond {_LARGEST_ALTITUDE:g} m")

@@ -436,3 +436,10 @@ def test_export_reads_back_by_the_format_it_wrote_and_fences_the_way_home(tmp_pa
     run(["export", SITE, plan, "--format", "qgc", "--end", "rtl", "--output", tmp_path / "rtl.plan"], capsys)
     # the fence is chosen for the path with its level flight home
     assert fenced[0].shape == (len(P) + 1, 3) and np.array_equal(fenced[0][-1], [*P[0, :2], P[-1, 2]])
+
+
+def test_a_lat_lon_track_on_a_site_without_a_geo_frame_is_bad_input(tmp_path, capsys):
+    track = tmp_path / "ll.csv"
+    track.write_text("t,lat,lon,alt\n0,47,8,60\n1,47.0001,8,60\n2,47.0002,8,60\n")
+    code, _, err = run(["verify", "paper-case1", track, "--output-dir", tmp_path / "out"], capsys)
+    assert code == 2 and "a track in lat, lon, alt needs a scenario with a geo frame" in one_error_line(err)

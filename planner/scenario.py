@@ -348,7 +348,7 @@ def _from_file(path: Path, display: str, endpoints: bool = True) -> Scenario:
     except OSError as exc:
         raise InputError(f"{source}: cannot read scenario file ({exc.strerror or exc})") from None
     try:
-        doc = tomllib.loads(raw.decode("utf-8"))
+        doc = tomllib.loads(raw.decode("utf-8-sig"))
     except UnicodeDecodeError:
         raise InputError(f"{source}: not a UTF-8 text file") from None
     except tomllib.TOMLDecodeError as exc:

@@ -493,7 +493,7 @@ def read_geojson(path: Path, frame, source: str, defaults: dict | None = None) -
     from planner.files import parse_json
 
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        text = Path(path).read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise InputError(f"{source}: file not found (looked in {Path(path).parent})") from None
     except (OSError, UnicodeDecodeError) as exc:

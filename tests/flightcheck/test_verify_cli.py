@@ -443,3 +443,13 @@ def test_a_lat_lon_track_on_a_site_without_a_geo_frame_is_bad_input(tmp_path, ca
     track.write_text("t,lat,lon,alt\n0,47,8,60\n1,47.0001,8,60\n2,47.0002,8,60\n")
     code, _, err = run(["verify", "paper-case1", track, "--output-dir", tmp_path / "out"], capsys)
     assert code == 2 and "a track in lat, lon, alt needs a scenario with a geo frame" in one_error_line(err)
+
+
+def test_a_scenario_and_its_zone_file_saved_with_a_byte_order_mark_load_as_without(tmp_path, site):
+    cases = Path(builtin_subject(MISSION)).parent
+    shutil.copy(cases / "jacksboro.tif", tmp_path)
+    for name in ("jacksboro.toml", "jacksboro-nofly.geojson"):  # as Windows Notepad saves them
+        (tmp_path / name).write_bytes(b"\xef\xbb\xbf" + (cases / name).read_bytes())
+    marked = Scenario.load(tmp_path / "jacksboro.toml")
+    assert marked.name == site.name and len(marked.zones) == len(site.zones)
+    assert np.array_equal(marked.zones[0].exterior, site.zones[0].exterior)

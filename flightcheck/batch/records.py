@@ -198,6 +198,8 @@ class FunctionRecord(_Record):
 
 
 _FIELDS = {cls: {f.name for f in dataclasses.fields(cls)} for cls in (RunRecord, FunctionRecord)}
+#: Each field's annotation (a string: the module defers them).
+_ANNOTATIONS = {cls: {f.name: str(f.type) for f in dataclasses.fields(cls)} for cls in (RunRecord, FunctionRecord)}
 #: Format-1 fields renamed since: old name -> new name (dropped when None).
 _RENAMED = {"flight_seed": None}
 
@@ -216,8 +218,26 @@ def record_from_dict(d: dict, kind: str, where: str = "results.jsonl") -> RunRec
     unknown = set(body) - _FIELDS[cls]
     if unknown:
         raise InputError(f"{where}: unknown record field(s) {', '.join(sorted(unknown))} for a {kind} batch")
+    for name, value in body.items():
+        if not _of_type(value, _ANNOTATIONS[cls][name]):
+            raise InputError(f"{where}: field {name!r} must be {_ANNOTATIONS[cls][name]}, got {value!r:.40}")
     try:
         body["key"] = tuple(body["key"])
         return cls(**body)
     except (KeyError, TypeError) as exc:
         raise InputError(f"{where}: not a {kind} record ({exc})") from None
+
+
+#: JSON types of each annotation a record field has (``int`` accepts no bool; ``float`` accepts an int).
+_JSON_TYPES = {"int": (int,), "float": (int, float), "bool": (bool,), "str": (str,), "list": (list,), "tuple": (list,)}
+
+
+def _of_type(value, annotation: str) -> bool:
+    """Whether a parsed JSON ``value`` fits a field annotated ``annotation`` (``"float | None"``, …)."""
+    for option in (a.strip() for a in annotation.split("|")):
+        if option == "None":
+            if value is None:
+                return True
+        elif isinstance(value, _JSON_TYPES.get(option, (object,))) and not (option != "bool" and isinstance(value, bool)):
+            return True
+    return False

@@ -138,6 +138,9 @@ def check_manifest(out: Path, manifest: dict, resume: bool) -> None:
         old = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
         raise InputError(f"{path}: not readable as JSON ({exc})") from None
+    if not isinstance(old, dict) or not isinstance(old.get("settings", {}), dict):
+        raise InputError(f"{path}: not a batch manifest (expected a JSON object with kind and settings); restore it "
+                         f"or use a new --output-dir")
     if old.get("kind") != manifest["kind"]:
         raise InputError(f"{path}: this folder holds a {old.get('kind')!r} batch, not a {manifest['kind']!r} one")
     recorded = old.get("settings", {})

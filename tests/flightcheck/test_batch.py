@@ -303,6 +303,25 @@ def test_resume_needs_the_same_settings_and_a_fresh_folder_needs_no_results(refe
     assert more.computed == len(SCENARIOS) and more.skipped == len(SCENARIOS) * RUNS
 
 
+def test_resume_names_a_damaged_manifest_or_record_as_bad_input(tmp_path):
+    import json
+
+    small_batch(tmp_path, workers=1)
+    manifest = tmp_path / "batch.json"
+    kept = manifest.read_text()
+    manifest.write_text("[]")
+    with pytest.raises(InputError, match="batch.json: not a batch manifest"):
+        small_batch(tmp_path, resume=True, workers=1)
+    manifest.write_text(kept)
+    results = tmp_path / "results.jsonl"
+    lines = results.read_text().splitlines()
+    first = json.loads(lines[0])
+    first["cost"] = "abc"
+    results.write_text("\n".join([json.dumps(first), *lines[1:]]) + "\n")
+    with pytest.raises(InputError, match="line 1: field 'cost' must be float \\| None, got 'abc'"):
+        small_batch(tmp_path, resume=True, workers=1)
+
+
 def test_resume_refuses_a_scenario_file_edited_since(tmp_path):
     from planner import scenario as scenario_module
 

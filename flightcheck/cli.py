@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from planner.errors import InputError
-from planner.scenario import TURBULENCE
+from planner.scenario import MAX_WIND, TURBULENCE
 
 EXIT_FEASIBLE, EXIT_INFEASIBLE, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 
@@ -66,8 +66,6 @@ MAX_RUNS = 100_000
 MAX_DIM = 10_000
 MAX_WORKERS = 1_024
 MAX_WIND_SAMPLES = 10_000
-#: Steady wind, m/s per component: far above anything a small multirotor can fly in.
-MAX_WIND = 100.0
 #: Sampling step of a smoothed trajectory, s.
 DT_RANGE = (0.001, 10.0)
 

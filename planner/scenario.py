@@ -22,6 +22,9 @@ from planner.zones import Zone, read_zones
 ENCODINGS = ("cartesian", "line", "spherical")
 #: Largest size of any number in a scenario (m, m/s, ...): beyond any map, and its square cannot overflow.
 MAX_MAGNITUDE = 1e9
+#: The strongest steady wind component, m/s, from a file or the command line: far beyond any
+#: multirotor, and beyond it the simulation only diverges.
+MAX_WIND = 100.0
 #: Most points of a synthetic ``peaks`` terrain table (10 000 000: 80 MB a grid, 3 162 x 3 162).
 MAX_PEAKS_POINTS = 10_000_000
 TURBULENCE = ("none", "light", "moderate", "severe")
@@ -456,6 +459,9 @@ def _from_dict(doc: dict, source: str, base_dir: Path, endpoints: bool = True) -
     if frame is not None and "geodetic_origin" in ft:
         raise r.fail("[flight].geodetic_origin", "is for a map without a geo frame: this map's frame places JSBSim "
                      "at the start's own latitude and longitude; remove the key", list(flight.geodetic_origin))
+    if not all(abs(c) <= MAX_WIND for c in flight.wind):
+        raise r.fail("[flight].wind", f"must be three components E, N, U in m/s within +-{MAX_WIND:g}",
+                     list(flight.wind))
     lat, lon = flight.geodetic_origin
     if not (-90 < lat < 90 and -180 <= lon <= 180):
         raise r.fail("[flight].geodetic_origin", "must be [latitude in (-90, 90), longitude in [-180, 180]] degrees", [lat, lon])

@@ -418,3 +418,9 @@ def test_threats_and_zones_wholly_off_the_map_are_named():
     off = sc.with_(threats=(*sc.threats, far, touching), zones=(Zone(rings=(square + [5000.0, 0.0],), name="away"),
                                                                 Zone(rings=(square + 200.0,), name="here")))
     assert [item.split(" (")[0].split(" '")[0] for item in off.off_map()] == ["threat T4", "zone Z0"]
+
+
+def test_a_scenario_wind_beyond_what_the_command_line_takes_is_refused(tmp_path):
+    msg = error_of(write(tmp_path, flight={"wind": [1e9, 0.0, 0.0]}))
+    assert "[flight].wind must be three components E, N, U in m/s within +-100" in msg
+    assert Scenario.load(write(tmp_path, flight={"wind": [-100.0, 0.0, 0.0]})).flight.wind == (-100.0, 0.0, 0.0)

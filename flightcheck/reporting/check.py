@@ -195,11 +195,22 @@ def map_figure(scenario, tracks: dict[str, np.ndarray]):
     return fig
 
 
+#: Point pairs past which :func:`_along` builds a k-d tree rather than comparing every pair
+#: (importing scipy.spatial takes 0.3 s, more than the pairs of a usual flight).
+KD_TREE_PAIRS = 20_000_000
+
+
 def _along(main: np.ndarray, s: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Distance along ``main (n, 3)`` (``s (n,)``, m) of the main track's point nearest each of ``points (k, 3)``, horizontally."""
-    from scipy.spatial import cKDTree
+    if len(main) * len(points) > KD_TREE_PAIRS:
+        from scipy.spatial import cKDTree
 
-    return s[cKDTree(main[:, :2]).query(points[:, :2])[1]]
+        return s[cKDTree(main[:, :2]).query(points[:, :2])[1]]
+    out = np.empty(len(points))
+    for a in range(0, len(points), 512):  # bounded memory
+        d2 = ((points[a:a + 512, None, :2] - main[None, :, :2]) ** 2).sum(axis=2)
+        out[a:a + 512] = s[d2.argmin(axis=1)]
+    return out
 
 
 #: The ceiling is drawn when it is at most this many times the tracks' height range above their top.

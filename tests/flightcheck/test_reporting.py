@@ -375,3 +375,13 @@ def test_a_waypoint_a_million_kilometres_up_is_drawn_without_millions_of_points(
     dense = check._densify(np.array([[100.0, 500.0, 55.7], [1300.0, 100.0, 1e9]]), 2.0)
     assert len(dense) <= check.MAX_DENSE_POINTS + 1 and dense[-1, 2] == 1e9
     assert len(check._densify(np.array([[0.0, 0.0, 0.0], [100.0, 0.0, 0.0]]), 2.0)) == 51  # short tracks as before
+
+
+def test_the_nearest_point_search_gives_the_same_answer_by_pairs_and_by_k_d_tree(monkeypatch):
+    rng = np.random.default_rng(4)
+    main = np.cumsum(rng.normal(0, 3, (700, 3)), axis=0)
+    s = check._distance(main)
+    points = main[rng.integers(0, 700, 300)] + rng.normal(0, 0.5, (300, 3))
+    by_pairs = check._along(main, s, points)
+    monkeypatch.setattr(check, "KD_TREE_PAIRS", 0)
+    assert np.array_equal(check._along(main, s, points), by_pairs)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flightcheck.trajectory import dict_columns, read_csv_columns
+from flightcheck.trajectory import dict_columns, read_csv_columns, require_finite
 from planner.errors import InputError
 from planner.files import atomic_write_text
 
@@ -185,7 +185,7 @@ class Flight:
                 raise InputError(f"{path}: first line: {exc}") from None
         if len(cols["t"]) == 0:
             raise InputError(f"{path}: no samples after the header")
-        _check_samples(cols, f"{path}: line", 2 + len(comments))
+        _check_samples(cols, str(path), "line", 2 + len(comments))
         return cls._from_columns(cols, FlightEnd.of(end) if end is not None else recorded,
                                  recorded_message.strip() if message is None else message)
 
@@ -203,7 +203,7 @@ class Flight:
         cols = dict_columns(d, COLUMNS, COLUMNS, source, nulls=True)
         if len(cols["t"]) == 0:
             raise InputError(f"{source}: no samples")
-        _check_samples(cols, f"{source}: index", 0)
+        _check_samples(cols, source, "index", 0)
         wall = d.get("wall_time_s")
         if wall is not None and (isinstance(wall, bool) or not isinstance(wall, (int, float)) or abs(wall) > 1e300):
             raise InputError(f"{source}: key 'wall_time_s' must be a number of seconds or null, got {wall!r:.40}")
@@ -218,19 +218,15 @@ class Flight:
         return cls(**arrays, end=end, message=message, wall_time=wall_time)
 
 
-def _check_samples(cols: dict, where: str, offset: int) -> None:
-    """InputError naming the sample (``where`` and its number from ``offset``) unless the log can be judged.
+def _check_samples(cols: dict, source: str, row_word: str, offset: int) -> None:
+    """InputError naming the sample (``row_word`` and its number from ``offset``) unless the log can be judged.
 
     Every sample needs a number in :data:`FINITE_COLUMNS` (a NaN speed or power would pass every
     envelope check unseen), and time must not go back.
     """
-    for name in FINITE_COLUMNS:
-        bad = np.flatnonzero(~np.isfinite(cols[name]))
-        if bad.size:
-            raise InputError(f"{where} {int(bad[0]) + offset}: column '{name}' is not a finite number, got "
-                             f"{float(cols[name][bad[0]])!r}; a flown log needs one at every sample")
+    require_finite(cols, FINITE_COLUMNS, source, row_word, offset)
     back = np.flatnonzero(np.diff(cols["t"]) < 0)
     if back.size:
         i = int(back[0]) + 1
-        raise InputError(f"{where} {i + offset}: column 't' goes back in time ({float(cols['t'][i])!r} s after "
-                         f"{float(cols['t'][i - 1])!r} s)")
+        raise InputError(f"{source}: {row_word} {i + offset}: column 't' goes back in time ({float(cols['t'][i])!r} s "
+                         f"after {float(cols['t'][i - 1])!r} s)")

@@ -145,13 +145,11 @@ def _fly(scenario, trajectory, limits, seeds, steady, level, wind_samples, requi
     """The fly stage of a run: one flight, or a wind study of ``wind_samples`` draws; ``(Stage or None, WindStudy or None)``."""
     if trajectory is None:
         return None, None
-    from flightcheck.trajectory import MAX_FLIGHT_TIME
+    from flightcheck.trajectory import check_flight_time
 
-    if not trajectory.duration <= MAX_FLIGHT_TIME:
-        # a slip such as a cruise speed of 0.01 m/s: hours to simulate and a report too large to draw
-        raise InputError(f"{scenario.source}: the smoothed trajectory lasts {trajectory.duration / 3600:.1f} h at "
-                         f"[flight].cruise_speed {scenario.flight.cruise_speed:g} m/s; flightcheck flies at most "
-                         f"{MAX_FLIGHT_TIME / 3600:g} h")
+    # a slip such as a cruise speed of 0.01 m/s: hours to simulate and a report too large to draw
+    check_flight_time(trajectory, f"{scenario.source}: the smoothed trajectory (at [flight].cruise_speed "
+                                  f"{scenario.flight.cruise_speed:g} m/s)")
     if wind_samples == 1:
         say(f"flying {trajectory.duration:.0f} s of trajectory in JSBSim")
         return fly_stage(scenario, trajectory, limits, wind=steady, turbulence=level, rng=seeds.gusts), None

@@ -217,8 +217,8 @@ MAX_FLIGHT_TIME = 7200.0
 def check_flight_time(trajectory: Trajectory, source) -> Trajectory:
     """``trajectory`` if it lasts at most :data:`MAX_FLIGHT_TIME`, else an :class:`InputError` naming ``source``."""
     if not trajectory.duration <= MAX_FLIGHT_TIME:
-        raise InputError(f"{source}: column 't' spans {trajectory.duration:g} s; expected at most "
-                         f"{MAX_FLIGHT_TIME:g} s")
+        raise InputError(f"{source}: lasts {trajectory.duration:g} s; flightcheck flies at most "
+                         f"{MAX_FLIGHT_TIME:g} s (2 h)")
     return trajectory
 
 
@@ -360,6 +360,17 @@ def _read_text(path: Path) -> str:
     return read_text(path, "file")
 
 
+def require_finite(cols: dict, names, source: str, row_word: str, row_offset: int) -> None:
+    """An :class:`InputError` naming the first row (``row_word`` and its number from ``row_offset``) and column
+    of ``names`` whose value in ``cols`` is NaN or infinite. The one such check of trajectories and flown logs."""
+    for name in names:
+        bad = np.flatnonzero(~np.isfinite(cols[name]))
+        if bad.size:
+            i = int(bad[0])
+            raise InputError(f"{source}: {row_word} {i + row_offset}: column '{name}' is not a finite number, got "
+                             f"{float(cols[name][i])!r}")
+
+
 def _from_columns(cols: dict, source: str, row_offset: int, row_word: str) -> Trajectory:
     for name in ("t", "x", "y", "z"):
         if name not in cols:
@@ -375,11 +386,7 @@ def _from_columns(cols: dict, source: str, row_offset: int, row_word: str) -> Tr
     k = t.shape[0]
     if k < 2:
         raise InputError(f"{source}: needs at least 2 samples, got {k}")
-    for name in COLUMNS:
-        if name in cols:
-            bad = np.flatnonzero(~np.isfinite(cols[name]))
-            if bad.size:
-                raise InputError(f"{source}: {row_word} {int(bad[0]) + row_offset}: column '{name}' is not a finite number")
+    require_finite(cols, [name for name in COLUMNS if name in cols], source, row_word, row_offset)
     for name in COLUMNS[1:]:  # not t: a logger's clock may be Unix time
         if name in cols:
             big = np.flatnonzero(np.abs(cols[name]) > MAX_VALUE)

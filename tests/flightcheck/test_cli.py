@@ -437,7 +437,7 @@ def test_fly_refuses_an_absurd_duration(capsys, tmp_path):
     start = tuple(Scenario.load("paper-case1").start)
     path = _traj_csv(tmp_path, [(0.0, *start), (1e6, *start)])
     code, _, err = run(capsys, "fly", "paper-case1", str(path))
-    assert code == 2 and "column 't' spans 1e+06 s; expected at most 7200 s" in err and "traj.csv" in err
+    assert code == 2 and "lasts 1e+06 s; flightcheck flies at most 7200 s (2 h)" in err and "traj.csv" in err
 
 
 @pytest.mark.parametrize("command", [["check", "paper-case1"], ["fly", "paper-case1", "t.csv"],
@@ -474,5 +474,6 @@ def test_a_trajectory_longer_than_flightcheck_flies_is_refused_before_it_flies(t
     slow.write_text(text + "\n[flight]\ncruise_speed = 0.1\n")
     code = cli.main(["check", str(slow), "--algorithm", "pso", "--output-dir", str(tmp_path / "out")])
     err = capsys.readouterr().err.strip().splitlines()[-1]
-    assert code == 2 and "the smoothed trajectory lasts" in err and "flies at most 2 h" in err
+    assert code == 2 and "the smoothed trajectory (at [flight].cruise_speed 0.1 m/s): lasts" in err
+    assert "flies at most 7200 s (2 h)" in err
     assert not (tmp_path / "out").exists()

@@ -191,7 +191,7 @@ def _bad_inputs(tmp_path: Path, site) -> list[tuple[list, str]]:
     rows = "\n".join(f"{k},{site.start[0]},{site.start[1]},{site.start[2]},0,0,0" for k in t)
     (tmp_path / "long.csv").write_text("t,x,y,z,vx,vy,vz\n" + rows + "\n")
     return [
-        (["verify", SITE, tmp_path / "long.csv"], "long.csv: column 't' spans 7300 s; expected at most 7200 s"),
+        (["verify", SITE, tmp_path / "long.csv"], "long.csv: lasts 7300 s; flightcheck flies at most 7200 s (2 h)"),
         (["verify", SITE, tmp_path / "broken.plan"], "broken.plan"),
         (["verify", SITE, tmp_path / "survey.plan"], "ComplexItem"),
         (["verify", SITE, tmp_path / "far.plan"], "far.plan"),

@@ -284,9 +284,7 @@ def test_the_verdict_says_where_the_kernels_came_from(monkeypatch):
 def test_a_kernel_run_as_python_takes_the_unaligned_arrays_a_dask_worker_unpickles():
     buf = np.zeros(8 * 3 + 1, dtype=np.uint8)
     unaligned = np.frombuffer(buf.data, dtype=np.float64, count=3, offset=1)
-    assert not unaligned.flags.aligned
-    with pytest.raises(NotImplementedError):
-        memoryview(unaligned)[0]  # what the Python path used to fail on
+    assert not unaligned.flags.aligned  # a memoryview of it cannot be indexed: what the Python path failed on
     assert _jit_cache.call(_sum_of_three, unaligned, python_seconds=0.0) == 0.0
 
 

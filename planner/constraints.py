@@ -593,10 +593,14 @@ def segment_zone_inside(x0, y0, z0, x1, y1, z1, edges, info, zone, elev, ox, oy,
     return min(total, 1.0), max(first, 0.0)
 
 
+#: Squared horizontal length (m²) below which a segment has no heading: under a nanometre.
+HEADLESS = 1e-18
+
+
 @kernel(leaf=True)
 def _turn_angle(ax, ay, bx, by):
-    """Heading change between two horizontal vectors, rad in [0, π]; 0 if either is vertical."""
-    if ax * ax + ay * ay < 1e-18 or bx * bx + by * by < 1e-18:
+    """Heading change between two horizontal vectors, rad in [0, π]; 0 if either has no heading."""
+    if ax * ax + ay * ay < HEADLESS or bx * bx + by * by < HEADLESS:
         return 0.0
     return abs(math.atan2(ax * by - ay * bx, ax * bx + ay * by))
 
@@ -617,6 +621,10 @@ def _path_segments(P, elev, blockmax, ox, oy, cell, floor, tan_climb, cos_turn, 
     """
     m = P.shape[0]
     violations_only = floor < np.inf
+    # the last segment with a heading: a turn is measured across segments without one (vertical, or
+    # a repeated waypoint), so that a reversal cannot hide behind them
+    ax = 0.0
+    ay = 0.0
     prev_horizontal = 0.0
     for i in range(m - 1):
         x0, y0, z0 = P[i, 0], P[i, 1], P[i, 2]
@@ -649,14 +657,16 @@ def _path_segments(P, elev, blockmax, ox, oy, cell, floor, tan_climb, cos_turn, 
             d, tt = segment_threat_penetration(x0, y0, z0, x1, y1, z1, tc[j, 0], tc[j, 1], tc[j, 2], tr[j], tcyl[j])
             pen[i, j] = d
             pen_t[i, j] = tt
+        heading = hx * hx + hy * hy >= HEADLESS
         if i > 0:
-            ax = P[i, 0] - P[i - 1, 0]
-            ay = P[i, 1] - P[i - 1, 1]
-            if ax * hx + ay * hy < cos_turn * prev_horizontal * horizontal:
+            if heading and ax * hx + ay * hy < cos_turn * prev_horizontal * horizontal:
                 turn[i - 1] = _turn_angle(ax, ay, hx, hy)
             else:
                 turn[i - 1] = 0.0
-        prev_horizontal = horizontal
+        if heading:
+            ax = hx
+            ay = hy
+            prev_horizontal = horizontal
 
 
 @kernel(leaf=True)

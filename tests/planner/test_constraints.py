@@ -230,6 +230,22 @@ def test_turn_ignores_climb():
     assert len(v) == 1 and v[0].amount == pytest.approx(1.0, abs=1e-9)
 
 
+
+@pytest.mark.parametrize("between", ["repeated waypoint", "vertical climb"])
+def test_a_reversal_is_a_turn_across_a_segment_without_heading(between):
+    # east, then (a point, or straight up), then back west: 180 deg, measured between the headings
+    # on either side; a segment without a heading used to hide it (the turn on each side read 0)
+    sc = make_world(min_segment=0.0, ceiling=400.0)
+    top = 50.0 if between == "repeated waypoint" else 90.0
+    path = [[100.0, 500.0, 50.0], [600.0, 500.0, 50.0], [600.0, 500.0, top], [300.0, 500.0, top]]
+    v = of(check(sc, path), "max_turn")
+    assert len(v) == 1 and v[0].amount == pytest.approx(120.0) and v[0].segment == 2
+    assert v[0].position == pytest.approx((600.0, 500.0, top))
+    assert pv(sc, path)["max_turn"] == pytest.approx(math.radians(120.0) / math.pi)
+    # carrying on east past the point or the climb is no turn
+    ahead = [[100.0, 500.0, 50.0], [600.0, 500.0, 50.0], [600.0, 500.0, top], [900.0, 500.0, top]]
+    assert of(check(sc, ahead), "max_turn") == [] and pv(sc, ahead)["max_turn"] == 0.0
+
 # --------------------------------------------------------------------------- map, lengths, ceiling
 
 

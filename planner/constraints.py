@@ -1255,11 +1255,58 @@ def _outside_map(scenario, P: np.ndarray) -> np.ndarray:
     return np.hypot(ex, ey)
 
 
-def _report(out: list, P, clear, clear_t, pen, length: float, zlen: np.ndarray, **extremes) -> CheckReport:
+def _below_base_distance(a: np.ndarray, b: np.ndarray, center: np.ndarray, radius: float) -> float:
+    """Smallest distance from the parts of segments ``a -> b`` (each (n, 3), m) below a dome's base to the dome.
+
+    A dome is convex and dropping any of its points onto its base plane brings it nearer to a
+    point below that plane, so the nearest point is on the base disc: the distance is
+    ``hypot(max(0, ρ - R), cz - z)`` with ``ρ`` the horizontal distance from the centre, a
+    convex function along a segment, whose minimum a golden-section search finds to the last bits.
+    """
+    cx, cy, cz = center
+    d = b - a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross = (cz - a[:, 2]) / d[:, 2]  # where the segment meets the base plane
+    lo = np.where(d[:, 2] < 0.0, np.clip(cross, 0.0, 1.0), 0.0)
+    hi = np.where(d[:, 2] > 0.0, np.clip(cross, 0.0, 1.0), 1.0)
+
+    def distance(t):
+        p = a + t[:, None] * d
+        return np.hypot(np.maximum(np.hypot(p[:, 0] - cx, p[:, 1] - cy) - radius, 0.0), np.maximum(cz - p[:, 2], 0.0))
+
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(80):  # the bracket shrinks by 0.618 a step: under 1e-16 of a segment after 80
+        t1 = hi - g * (hi - lo)
+        t2 = lo + g * (hi - lo)
+        left = distance(t1) <= distance(t2)
+        hi = np.where(left, t2, hi)
+        lo = np.where(left, lo, t1)
+    return float(min(distance(lo).min(), distance(hi).min(), distance(0.5 * (lo + hi)).min()))
+
+
+def _threat_margins(w: KernelWorld, P: np.ndarray, pen: np.ndarray) -> np.ndarray:
+    """Each threat's smallest distance from the polyline ``P (m, 3)``, outside it (negative inside), m; shape (k,).
+
+    ``pen`` gives it where the polyline is at or above a dome's base (``-inf`` below); below,
+    the distance to the dome's base disc is the margin.
+    """
+    margins = -pen.max(axis=0)
+    a, b = P[:-1], P[1:]
+    for j in np.flatnonzero(w.threat_cylinder == 0):
+        below = np.minimum(a[:, 2], b[:, 2]) < w.threat_center[j, 2]
+        if below.any():
+            margins[j] = min(margins[j], _below_base_distance(a[below], b[below], w.threat_center[j],
+                                                              float(w.threat_radius[j])))
+    return margins
+
+
+def _report(out: list, w: KernelWorld, P, clear, clear_t, pen, length: float, zlen: np.ndarray,
+            **extremes) -> CheckReport:
     """The :class:`CheckReport` of a polyline ``P`` from its per-segment arrays.
 
     ``extremes`` are the ``max_climb_*`` / ``max_turn_*`` fields, which only a track measures.
     """
+    margins = _threat_margins(w, P, pen)
     i = int(np.argmin(clear))
     order = {name: n for n, name in enumerate(CONSTRAINTS)}
     return CheckReport(
@@ -1268,10 +1315,10 @@ def _report(out: list, P, clear, clear_t, pen, length: float, zlen: np.ndarray, 
         violations=tuple(sorted(out, key=lambda v: (order[v.constraint], -v.amount))),
         min_clearance=float(clear[i]),
         min_clearance_position=_pos(P[i] + clear_t[i] * (P[i + 1] - P[i])),
-        min_threat_margin=float(-pen.max()) if pen.size else math.inf,
+        min_threat_margin=float(margins.min()) if margins.size else math.inf,
         length=length,
         zone_inside=float(zlen.sum()),
-        threat_margins=tuple(float(x) for x in -pen.max(axis=0)) if pen.size else (),
+        threat_margins=tuple(float(x) for x in margins),
         **extremes,
     )
 
@@ -1374,7 +1421,7 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
             Violation("zone", float(zlen[i, j]), "m", i, _pos(p),
                       f"segment {i} enters zone {scenario.zones[j].describe()} for {zlen[i, j]:.1f} m at {_fmt(p)}")
         )
-    return _report(out, P, clear, clear_t, pen, length, zlen)
+    return _report(out, w, P, clear, clear_t, pen, length, zlen)
 
 
 def assert_feasible(scenario, path) -> CheckReport:
@@ -1524,13 +1571,13 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
                         max_climb_position=_pos(0.5 * (P[i_idx[top]] + P[jj[top]])))
     excess = climb - lim.max_climb
     for a, b in _runs(excess > TOLERANCE):
-        w = a + int(np.argmax(excess[a:b + 1]))
-        i0, i1 = int(i_idx[w]), int(jj[w])
+        worst = a + int(np.argmax(excess[a:b + 1]))
+        i0, i1 = int(i_idx[worst]), int(jj[worst])
         mid = 0.5 * (P[i0] + P[i1])
-        word = "climb" if chord[w, 2] >= 0 else "descent"
-        out.append(Violation("max_climb", math.degrees(excess[w]), "deg", i0, _pos(mid),
-                             f"from {when(i0)} to {when(i1)} the track has a {word} of {math.degrees(climb[w]):.1f} deg "
-                             f"over {window:g} m at {_fmt(mid)}, {math.degrees(excess[w]):.1f} deg over the "
+        word = "climb" if chord[worst, 2] >= 0 else "descent"
+        out.append(Violation("max_climb", math.degrees(excess[worst]), "deg", i0, _pos(mid),
+                             f"from {when(i0)} to {when(i1)} the track has a {word} of {math.degrees(climb[worst]):.1f} deg "
+                             f"over {window:g} m at {_fmt(mid)}, {math.degrees(excess[worst]):.1f} deg over the "
                              f"{math.degrees(lim.max_climb):g} deg limit"))
     # turn: the chord over [i, j(i)] against the chord over [j(i), j(j(i))]
     has_next = valid.copy()
@@ -1551,10 +1598,10 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
             extremes.update(max_turn_deg=math.degrees(turn[top]), max_turn_index=v, max_turn_position=_pos(P[v]))
         excess = np.where(meaningful, turn - lim.max_turn, -np.inf)
         for a, b in _runs(excess > TOLERANCE):
-            w = a + int(np.argmax(excess[a:b + 1]))
-            v = int(mid_idx[w])
-            out.append(Violation("max_turn", math.degrees(excess[w]), "deg", v, _pos(P[v]),
-                                 f"at {when(v)} the track turns {math.degrees(turn[w]):.1f} deg within {2 * window:g} m "
-                                 f"at {_fmt(P[v])}, {math.degrees(excess[w]):.1f} deg over the "
+            worst = a + int(np.argmax(excess[a:b + 1]))
+            v = int(mid_idx[worst])
+            out.append(Violation("max_turn", math.degrees(excess[worst]), "deg", v, _pos(P[v]),
+                                 f"at {when(v)} the track turns {math.degrees(turn[worst]):.1f} deg within {2 * window:g} m "
+                                 f"at {_fmt(P[v])}, {math.degrees(excess[worst]):.1f} deg over the "
                                  f"{math.degrees(lim.max_turn):g} deg limit"))
-    return _report(out, P, clear, clear_t, pen, length, zlen, **extremes)
+    return _report(out, w, P, clear, clear_t, pen, length, zlen, **extremes)

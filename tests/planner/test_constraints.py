@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from planner import constraints
-from planner.constraints import CONSTRAINTS, CheckReport, Violation, assert_feasible, check, population_violations
+from planner.constraints import (CONSTRAINTS, CheckReport, Violation, assert_feasible, check, check_track,
+                                 population_violations)
 from planner.scenario import Limits, Scenario
 from planner.terrain import Terrain
 from planner.threats import Threat
@@ -128,6 +129,22 @@ def test_segment_below_a_hemisphere_base_is_not_a_violation():
     r = check(sc, path)
     assert of(r, "threat") == []
     assert pv(sc, path)["threat"] == 0.0
+    # its margin is the distance to the base disc above it, not "no threat" (inf)
+    assert r.min_threat_margin == pytest.approx(50.0) and r.threat_margins == pytest.approx((50.0,))
+
+
+@pytest.mark.parametrize("path, margin", [
+    ([[300.0, 500.0, 99.0], [700.0, 500.0, 99.0]], 1.0),  # 1 m under the base
+    ([[300.0, 640.0, 70.0], [700.0, 640.0, 70.0]], 50.0),  # 40 m out from the disc's rim, 30 m down
+    # climbing past the rim from below: nearest where it crosses the base plane, 3-4-5 from the rim
+    ([[500.0, 610.0, 40.0], [500.0, 610.0, 100.0], [500.0, 700.0, 100.0]], 10.0),
+])
+def test_threat_margin_below_a_raised_dome_is_the_distance_to_its_base(path, margin):
+    sc = make_world([Threat((500.0, 500.0, 100.0), 100.0)], min_segment=0.0)
+    r = check(sc, path)
+    assert r.threat_margins[0] == pytest.approx(margin, abs=1e-9)
+    track = np.array(path)  # the same polyline judged as a flown track: the same margin
+    assert check_track(sc, track, np.arange(len(track)) * 50.0).threat_margins[0] == pytest.approx(margin, abs=1e-9)
 
 
 def test_segment_rising_through_a_raised_hemisphere_base_is_cut_at_the_base():

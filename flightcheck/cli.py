@@ -607,7 +607,7 @@ def _cmd_export(args) -> int:
 
         # an RTL flies home level from the last waypoint: the fence must let that leg through too
         flown = waypoints if args.end != "rtl" else np.vstack([waypoints, [*waypoints[0, :2], waypoints[-1, 2]]])
-        zones, left_out = missions.fence_zones(flown, zones)
+        zones, left_out = missions.fence_zones(flown, zones, scenario)
         note_fence_left_out(left_out, args.output.name)
         written = missions.write_qgc_plan(args.output, waypoints, frame, terrain, altitude=args.altitude, zones=zones,
                                           circles=circles, cruise_speed=scenario.flight.cruise_speed, end=args.end)

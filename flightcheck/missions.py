@@ -953,13 +953,23 @@ def write_qgc_plan(path: str | os.PathLike, points_xyz, frame, terrain, altitude
     return atomic_write_text(path, json.dumps(doc, indent=4, sort_keys=True, allow_nan=False) + "\n")
 
 
-def fence_zones(points_xyz, zones) -> tuple[tuple, tuple]:
+def fence_zones(points_xyz, zones, scenario) -> tuple[tuple, tuple]:
     """The zones a QGroundControl fence can hold for this path, and those it cannot.
 
     A fence polygon is the zone's exterior from the ground up (no altitude band, no holes). A
-    path that flies under or over a zone's band, or through one of its holes, is feasible but
-    crosses that polygon: written as a fence, the vehicle would breach it mid-mission. Such zones
-    are left out of the fence (the verdict still judges them).
+    path that crosses a zone's outline under or over its band, or through one of its holes,
+    without entering the zone, would breach that polygon mid-mission although it keeps to the
+    zone: such zones are left out of the fence (the verdict still judges them). A zone the path
+    does enter stays in the fence, as the ground station would then say too.
+
+    Parameters
+    ----------
+    points_xyz : array_like, shape (m, 3)
+        The path as flown, m (with a return home, its leg home).
+    zones : sequence of Zone
+        Among ``scenario.zones``.
+    scenario : Scenario
+        The scenario the zones are judged in (its terrain for bands above the ground).
 
     Returns
     -------
@@ -967,10 +977,16 @@ def fence_zones(points_xyz, zones) -> tuple[tuple, tuple]:
     """
     from shapely.geometry import LineString, Polygon
 
-    track = LineString(np.asarray(points_xyz, dtype=float)[:, :2])
+    from planner.constraints import TOLERANCE, zone_lengths
+
+    P = np.asarray(points_xyz, dtype=float)
+    track = LineString(P[:, :2])
+    crossed = {id(z) for z in zones if track.intersects(Polygon(np.asarray(z.exterior)))}
+    lengths = zone_lengths(scenario, P) if crossed else ()
+    inside = {id(z): length for z, length in zip(scenario.zones, lengths)}
     kept, left_out = [], []
     for z in zones:
-        (left_out if track.intersects(Polygon(np.asarray(z.exterior))) else kept).append(z)
+        (left_out if id(z) in crossed and inside[id(z)] <= TOLERANCE else kept).append(z)
     return tuple(kept), tuple(left_out)
 
 

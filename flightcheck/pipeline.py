@@ -426,7 +426,7 @@ def write_outputs(scenario, result: CheckResult, output_dir) -> dict[str, Path]:
         try:
             if result.path is not None:
                 zones = tuple(z for z in scenario.zones if not any(z is i for i in inclusion))
-                zones, left_out = missions.fence_zones(result.path, zones)
+                zones, left_out = missions.fence_zones(result.path, zones, scenario)
                 note_fence_left_out(left_out, "mission.plan")
                 files["mission"] = missions.write_qgc_plan(
                     out / "mission.plan", result.path, scenario.frame, scenario.terrain,
@@ -458,7 +458,7 @@ def note_fence_left_out(zones, file_name: str) -> None:
 
     for z in zones:
         print(f"flightcheck: note: zone {z.describe()} is not in {file_name}'s geofence: the path crosses its "
-              f"outline (on a feasible path: under or over its band, or through a hole), which a fence, from the "
+              f"outline under or over its band, or through a hole, without entering it, which a fence, from the "
               f"ground up and without holes, would forbid", file=sys.stderr)
 
 

@@ -1300,6 +1300,31 @@ def _threat_margins(w: KernelWorld, P: np.ndarray, pen: np.ndarray) -> np.ndarra
     return margins
 
 
+def _first_line(exc: Exception) -> str:
+    return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+
+
+def _require_scenario(scenario, function: str) -> None:
+    """A TypeError unless ``scenario`` is a scenario (the first argument of the checks)."""
+    if not (hasattr(scenario, "limits") and hasattr(scenario, "terrain")):
+        raise TypeError(f"{function}() takes the scenario first, then the path: a planner.Scenario "
+                        f"(Scenario.load(name_or_path)), got {type(scenario).__name__}")
+
+
+def _polyline(points, what: str, m: str = "m") -> np.ndarray:
+    """``points`` as a C-ordered float64 array of shape (m >= 2, 3); a ValueError naming ``what`` otherwise."""
+    try:
+        P = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{what} must be {m} >= 2 points of three numbers (x, y, z in m), an array of shape "
+                         f"({m}, 3): {_first_line(exc)}") from None
+    if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 2:
+        raise ValueError(f"{what} must have shape ({m} >= 2, 3), got {P.shape}")
+    if not np.isfinite(P).all():
+        raise ValueError(f"{what} contains NaN or infinite coordinates")
+    return np.ascontiguousarray(P)
+
+
 def _report(out: list, w: KernelWorld, P, clear, clear_t, pen, length: float, zlen: np.ndarray,
             **extremes) -> CheckReport:
     """The :class:`CheckReport` of a polyline ``P`` from its per-segment arrays.
@@ -1339,11 +1364,8 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
     CheckReport
         ``feasible``, each violation with where and by how much, and summary metrics.
     """
-    P = np.ascontiguousarray(np.asarray(path, dtype=np.float64))
-    if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 2:
-        raise ValueError(f"path must have shape (m >= 2, 3), got {P.shape}")
-    if not np.isfinite(P).all():
-        raise ValueError("path contains NaN or infinite coordinates")
+    _require_scenario(scenario, "check")
+    P = _polyline(path, "path")
     lim = scenario.limits
     w = KernelWorld.of(scenario) if world is None else world
     seg_len, clear, clear_t, climb, turn, pen, pen_t = _exact_segments(w, P)
@@ -1437,9 +1459,27 @@ def assert_feasible(scenario, path) -> CheckReport:
     return report
 
 
+def zone_lengths(scenario, path, *, world: KernelWorld | None = None) -> np.ndarray:
+    """Length of a polyline inside each of the scenario's no-fly zones, exactly, m; shape (Z,).
+
+    The same lengths as :func:`check` judges: a polyline that crosses a zone's outline under or
+    over its altitude band, or through one of its holes, has none inside it.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    path : array_like, shape (m >= 2, 3)
+        Vertices in order, m.
+    world : KernelWorld, optional
+        ``KernelWorld.of(scenario)``, for a caller that holds it.
+    """
+    P = _polyline(path, "path")
+    return _exact_zones(KernelWorld.of(scenario) if world is None else world, P)[0].sum(axis=0)
+
+
 __all__ = [
     "CONSTRAINTS", "N_CONSTRAINTS", "TOLERANCE", "CheckReport", "KernelWorld", "Violation", "assert_feasible", "check",
-    "check_track", "point_problems", "population_violations",
+    "check_track", "point_problems", "population_violations", "zone_lengths",
 ]
 
 
@@ -1487,12 +1527,12 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
     -------
     CheckReport
     """
-    P = np.ascontiguousarray(np.asarray(points, dtype=np.float64))
-    if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 2:
-        raise ValueError(f"track must have shape (k >= 2, 3), got {P.shape}")
-    if not np.isfinite(P).all():
-        raise ValueError("track contains NaN or infinite coordinates")
-    t = None if times is None else np.asarray(times, dtype=float)
+    _require_scenario(scenario, "check_track")
+    P = _polyline(points, "track", "k")
+    try:
+        t = None if times is None else np.asarray(times, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"times must be numbers, s, one per sample: {_first_line(exc)}") from None
     if t is not None and t.shape != (P.shape[0],):
         raise ValueError(f"times must have shape ({P.shape[0]},), one per sample, got {t.shape}")
     if t is not None and not (np.isfinite(t).all() and np.all(np.diff(t) >= 0)):

@@ -386,8 +386,11 @@ def test_a_zone_the_path_flies_over_is_not_written_as_a_fence_it_would_breach(tm
     square = np.array([[-50.0, -50.0], [50.0, -50.0], [50.0, 50.0], [-50.0, 50.0]])
     under = Zone(rings=(mid + square,), ceiling=100.0, name="under the path")  # AMSL, far below the mission
     aside = Zone(rings=(mid + square + [0.0, 3000.0],), name="aside")
-    kept, left_out = missions.fence_zones(P, (under, aside))
-    assert kept == (aside,) and left_out == (under,)
+    entered = Zone(rings=(mid + 0.5 * square,), name="all heights")  # the path flies through it
+    judged = site.with_(zones=(under, aside, entered), start=None, goal=None)
+    kept, left_out = missions.fence_zones(P, (under, aside, entered), judged)
+    # a zone the path enters stays in the fence: the ground station says what the verdict says
+    assert [z.name for z in kept] == ["aside", "all heights"] and [z.name for z in left_out] == ["under the path"]
     # what verify writes back: the fence holds what the vehicle can keep to, and the verdict still judges both
     plan = missions.write_qgc_plan(tmp_path / "m.plan", P, site.frame, site.terrain)
     sc = tmp_path / "site.toml"
@@ -432,7 +435,8 @@ def test_export_reads_back_by_the_format_it_wrote_and_fences_the_way_home(tmp_pa
     assert code == 0 and "Mission Planner mission, 12 points: feasible" in out, err
     fenced = []
     real = missions.fence_zones
-    monkeypatch.setattr(missions, "fence_zones", lambda points, zones: fenced.append(np.array(points)) or real(points, zones))
+    monkeypatch.setattr(missions, "fence_zones",
+                        lambda points, zones, sc: fenced.append(np.array(points)) or real(points, zones, sc))
     run(["export", SITE, plan, "--format", "qgc", "--end", "rtl", "--output", tmp_path / "rtl.plan"], capsys)
     # the fence is chosen for the path with its level flight home
     assert fenced[0].shape == (len(P) + 1, 3) and np.array_equal(fenced[0][-1], [*P[0, :2], P[-1, 2]])

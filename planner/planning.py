@@ -267,6 +267,7 @@ def plan(
         For an unknown algorithm or a bad option.
     """
     check_algorithm(algorithm)
+    optimizers.check_seed(seed)
     if iterations is None and max_nfev is None:
         iterations = DEFAULT_ITERATIONS
     if algorithm == DEFAULT:
@@ -372,6 +373,7 @@ def plan_default(scenario, seed=None, pop_size: int = 30, iterations: int | None
     """
     if iterations is None and max_nfev is None:
         raise InputError("iterations and max_nfev cannot both be None; give at least one limit")
+    optimizers.check_seed(seed)
     from planner.optimizers.cmaes import CMAES
 
     for cls in (optimizers.get("schho"), CMAES):  # load (or compile) the kernels before the clock starts

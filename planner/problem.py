@@ -46,9 +46,19 @@ class PathProblem:
             # the cost adds the zones' column from its own kernel, which a scenario without zones never loads
             compiled(zone_kernel)
 
+    def _population(self, X) -> np.ndarray:
+        """``X`` as float64 of shape (pop, D), one vector of D as one row; a ValueError naming any other shape."""
+        X = np.asarray(X, dtype=float)
+        if X.shape == (self.dim,):
+            return X[None]
+        if X.ndim != 2 or X.shape[1] != self.dim:
+            raise ValueError(f"X must have shape (pop, {self.dim}): one row of {self.dim} decision variables per "
+                             f"path, got {X.shape}")
+        return X
+
     def points(self, X: np.ndarray) -> np.ndarray:
         """Every path's vertices including start and goal, ``(pop, D) -> (pop, n + 2, 3)``, m."""
-        W = self.encoding.decode(np.asarray(X, dtype=float).reshape(-1, self.dim))
+        W = self.encoding.decode(self._population(X))
         P = np.empty((W.shape[0], W.shape[1] + 2, 3))
         P[:, 1:-1] = W
         P[:, 0] = self.scenario.start
@@ -58,7 +68,7 @@ class PathProblem:
     def evaluate(self, X: np.ndarray) -> np.ndarray:
         """Penalised cost of each decision vector, ``(pop, D) -> (pop,)`` (docs/model.md §5)."""
         # start and goal are added inside the cost kernel: no (pop, n + 2, 3) array per call
-        W = self.encoding.decode(np.asarray(X, dtype=float).reshape(-1, self.dim))
+        W = self.encoding.decode(self._population(X))
         return waypoint_cost(self.scenario, W, world=self.world)
 
     __call__ = evaluate

@@ -10,6 +10,7 @@ from planner.optimizers.base import (
     Optimizer,
     OptimizeResult,
     Status,
+    check_seed,
     get,
     minimize,
     names,
@@ -17,4 +18,4 @@ from planner.optimizers.base import (
 )
 from planner.optimizers import cmaes, hho, pso, sca, schho, woa  # noqa: F401  (register the algorithms)
 
-__all__ = ["Optimizer", "OptimizeResult", "Status", "get", "minimize", "names", "register"]
+__all__ = ["Optimizer", "OptimizeResult", "Status", "check_seed", "get", "minimize", "names", "register"]

@@ -428,6 +428,14 @@ def _positive_int(option: str, value: object, allow_none: bool = False) -> int |
     return int(value)
 
 
+def check_seed(seed: object) -> None:
+    """An InputError unless ``seed`` is a non-negative int, a ``numpy.random.Generator``, a ``SeedSequence`` or None."""
+    if seed is None or isinstance(seed, (np.random.Generator, np.random.SeedSequence)):
+        return
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise InputError(f"seed must be a non-negative integer, a numpy.random.Generator or None, got {seed!r}")
+
+
 def _bounds(lower: object, upper: object) -> tuple[np.ndarray, np.ndarray]:
     try:
         lo = np.asarray(lower, dtype=np.float64)
@@ -509,6 +517,7 @@ def minimize(
         raise InputError("iterations and max_nfev cannot both be None; give at least one limit")
     if callback is not None and not callable(callback):
         raise InputError(f"callback must be callable or None, got {type(callback).__name__}")
+    check_seed(seed)
     recorded = int(seed) if isinstance(seed, numbers.Integral) and not isinstance(seed, bool) else None
     rng = np.random.default_rng(seed)
     opt = cls(f, lo, hi, rng=rng, pop_size=pop_size, iterations=iterations, max_nfev=max_nfev)

@@ -770,3 +770,25 @@ def test_a_zone_grazed_within_tolerance_is_no_violation_to_the_optimizers_either
         path = np.array([[100.0, 500.0, 50.0], [400.0 + depth, 500.0, 50.0], [100.0, 520.0, 50.0]])
         v = population_violations(sc, path[None])[0, column]
         assert (v > 0) == counted == any(x.constraint == "zone" for x in check(sc, path).violations), depth
+
+
+@pytest.mark.parametrize("path, error, words", [
+    ([[100.0, 500.0, 50.0], [300.0, 500.0], [900.0, 500.0, 50.0]], ValueError, "path must be m >= 2 points of three"),
+    ([[100.0, 500.0, 50.0], ["a", "b", "c"]], ValueError, "could not convert string to float: 'a'"),
+    ([[100.0, 500.0, 50.0]], ValueError, r"path must have shape \(m >= 2, 3\), got \(1, 3\)"),
+    ([[100.0, 500.0, 50.0], [np.nan, 500.0, 50.0]], ValueError, "path contains NaN or infinite coordinates"),
+])
+def test_a_path_that_is_not_points_is_named_in_one_line(path, error, words):
+    with pytest.raises(error, match=words) as info:
+        check(make_world(), path)
+    assert "\n" not in str(info.value)
+    with pytest.raises(error, match=words.replace("path", "track").replace("m >= 2", "k >= 2")):
+        check_track(make_world(), path)
+
+
+def test_the_scenario_comes_first():
+    path = [[100.0, 500.0, 50.0], [900.0, 500.0, 50.0]]
+    for call in (lambda: check(path, make_world()), lambda: check("paper-case1", path),
+                 lambda: check_track(path, make_world())):
+        with pytest.raises(TypeError, match=r"takes the scenario first, then the path: a planner.Scenario"):
+            call()

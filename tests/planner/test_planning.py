@@ -101,3 +101,22 @@ def test_golden_plans():
     assert set(got) == set(want)
     for key, value in got.items():
         assert value == pytest.approx(want[key], rel=1e-9), key
+
+
+@pytest.mark.parametrize("algorithm", ["default", "schho"])
+@pytest.mark.parametrize("seed", [-1, 1.5, True, "7"])
+def test_a_bad_seed_is_named_before_any_work(algorithm, seed):
+    from planner.errors import InputError
+
+    with pytest.raises(InputError, match=r"seed must be a non-negative integer, a numpy.random.Generator or None"):
+        plan(Scenario.load("paper-case1"), algorithm, seed=seed)
+
+
+@pytest.mark.parametrize("shape", [(3, 20), (2, 5), (60,), (1, 1, 30)])
+def test_path_problem_refuses_a_population_of_the_wrong_shape_instead_of_reshaping_it(shape):
+    from planner.problem import PathProblem
+
+    problem = PathProblem(Scenario.load("paper-case1"))
+    with pytest.raises(ValueError, match=r"X must have shape \(pop, 30\).* got " + str(shape).replace("(", r"\(").replace(")", r"\)")):
+        problem.evaluate(np.zeros(shape))
+    assert problem.evaluate(np.zeros((2, 30))).shape == (2,) and problem.evaluate(np.zeros(30)).shape == (1,)

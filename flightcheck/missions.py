@@ -177,6 +177,9 @@ _FIRMWARE = {"px4": 12, "ardupilot": 3}
 _VEHICLE_QUADROTOR = 2
 
 _LARGEST_ALTITUDE = 1e6  # m; beyond any flight, and a unit mistake
+#: How far (m) a mission's home altitude may be off the DEM's ground under it before the verdict says so
+#: (home is taken on the ground either way): beyond the vertical error of a good DEM.
+HOME_OFF_GROUND = 10.0
 _SAME_POINT = 1e-6  # m
 
 
@@ -225,6 +228,9 @@ class Mission:
         (conservative: every point of the polygon is inside the circle).
     cruise_speed, hover_speed : float or None
         m/s, from a ``.plan``.
+    notes : tuple of str
+        How the file was read where it could not be taken at its word, one sentence each (a home
+        altitude off the ground).
     """
 
     points: np.ndarray
@@ -240,6 +246,7 @@ class Mission:
     inclusion: tuple[Zone, ...] = ()
     cruise_speed: float | None = None
     hover_speed: float | None = None
+    notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("points", "lat_lon_alt"):
@@ -280,6 +287,8 @@ def _fly(items: list[_Item], home, frame, terrain, src: str, no_home: str = "the
     home_xy = None
     if home is not None:
         home_xy = frame.point_xy(home[0], home[1], f"{src}: {home[3]}")
+    notes: list[str] = []
+    home_z = []  # the altitude the mission flies from, once worked out
 
     def ground_at(x, y, what):
         if terrain is None:
@@ -298,9 +307,21 @@ def _fly(items: list[_Item], home, frame, terrain, src: str, no_home: str = "the
         cmds.append(cmd)
         whs.append(where)
 
+    def home_altitude():
+        # the vehicle arms on the ground at home and measures "above home" from there: the file's
+        # altitude is a ground station's guess (QGroundControl writes 0 when it plans offline)
+        if not home_z:
+            g = ground_at(home_xy[0], home_xy[1], f"{home[3]} ({home[0]:.7f}, {home[1]:.7f})")
+            home_z.append(home[2] if math.isnan(g) else g)
+            if abs(home[2] - home_z[0]) > HOME_OFF_GROUND:
+                notes.append(f"{home[3]} puts home at {home[2]:.1f} m AMSL, {abs(home[2] - g):.1f} m "
+                             f"{'below' if home[2] < g else 'above'} the ground there ({g:.1f} m on the DEM): home "
+                             f"is taken on the ground, where the vehicle arms, and the altitudes above home from it")
+        return home_z[0]
+
     def add_home():
-        ground_at(home_xy[0], home_xy[1], f"{home[3]} ({home[0]:.7f}, {home[1]:.7f})")
-        add(home_xy[0], home_xy[1], home[2], home[0], home[1], home[2], 0, 0, home[3])
+        z = home_altitude()
+        add(home_xy[0], home_xy[1], z, home[0], home[1], z, 0, 0, home[3])
 
     ended: _Item | None = None
     for it in items:
@@ -371,7 +392,7 @@ def _fly(items: list[_Item], home, frame, terrain, src: str, no_home: str = "the
         elif kind == "relative":
             if home is None:
                 raise InputError(f"{src}: {what} is in frame {it.frame} (above home), but {no_home}")
-            z = home[2] + alt
+            z = home_altitude() + alt
         else:
             if terrain is None:
                 raise InputError(f"{src}: {what} is in frame {it.frame} (above terrain), which needs the "
@@ -386,7 +407,8 @@ def _fly(items: list[_Item], home, frame, terrain, src: str, no_home: str = "the
         raise InputError(f"{src}: the mission flies nowhere: it has no takeoff, waypoint or landing item")
     end = {None: "waypoint", NAV_LAND: "land", NAV_RETURN_TO_LAUNCH: "rtl", NAV_LOITER_UNLIM: "loiter"}[
         None if ended is None else ended.command]
-    return (np.array(pts, dtype=float), np.array(lla, dtype=float), tuple(frs), tuple(cmds), tuple(whs), end)
+    return (np.array(pts, dtype=float), np.array(lla, dtype=float), tuple(frs), tuple(cmds), tuple(whs), end,
+            tuple(notes))
 
 
 def _check_home_altitude(alt: float, src: str, key: str) -> None:
@@ -544,10 +566,10 @@ def read_qgc_plan(path: str | os.PathLike, frame, terrain, extent=None) -> Missi
         values = tuple(_number(p, src, f"{where}.params[{k}]", null_ok=True) for k, p in enumerate(params))
         items.append(_Item(where, command, mav_frame, values))
 
-    pts, lla, frs, cmds, whs, end = _fly(items, home, frame, terrain, src, no_home)
+    pts, lla, frs, cmds, whs, end, notes = _fly(items, home, frame, terrain, src, no_home)
     zones, circles, inclusion = _read_fence(doc.get("geoFence"), src, frame, terrain, extent, home, no_home)
     return Mission(pts, lla, None if home is None else home[:3], frs, cmds, whs, src, end, zones, circles, inclusion,
-                   speeds[0], speeds[1])
+                   speeds[0], speeds[1], notes)
 
 
 def _read_fence(fence, src, frame, terrain, extent, home, no_home):
@@ -703,8 +725,8 @@ def read_waypoints(path: str | os.PathLike, frame, terrain) -> Mission:
         items.append(_Item(where, ints[3], ints[2], values))
     if has_home and home is None:
         raise InputError(f"{src}: no home row (line 2); expected home and the mission's items")
-    pts, lla, frs, cmds, whs, end = _fly(items, home, frame, terrain, src, no_home)
-    return Mission(pts, lla, None if home is None else home[:3], frs, cmds, whs, src, end)
+    pts, lla, frs, cmds, whs, end, notes = _fly(items, home, frame, terrain, src, no_home)
+    return Mission(pts, lla, None if home is None else home[:3], frs, cmds, whs, src, end, notes=notes)
 
 
 # --- GeoJSON path in ------------------------------------------------------------------------------

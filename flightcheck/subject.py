@@ -63,7 +63,8 @@ class Subject:
         How a mission ends (``"waypoint"``, ``"land"``, ``"rtl"`` or ``"loiter"``), so that the
         mission written back ends the same way.
     notes : tuple of str
-        What was read but not judged, one sentence each (take-off and landing legs).
+        How the file was read where it could not be taken at its word (a home altitude off the
+        ground), and what was read but not judged (take-off and landing legs), one sentence each.
     """
 
     kind: str
@@ -240,10 +241,11 @@ def mission_subject(path: Path, suffix: str, scenario) -> Subject:
 
 
 def _mission_notes(mission) -> tuple[str, ...]:
-    """What a mission flies that the verdict does not judge: the vertical legs at either end, the way home."""
+    """How the mission was read (:attr:`Mission.notes`), then what it flies that the verdict does not judge: the
+    vertical legs at either end, the way home."""
     from flightcheck import missions
 
-    notes = []
+    notes = list(mission.notes)
     if missions.NAV_TAKEOFF in mission.commands:
         notes.append("the vertical take-off climb from home to the first point is not part of the checked path")
     if mission.end in ("land", "rtl"):

@@ -315,14 +315,20 @@ def test_takeoff_here_skipped_commands_rtl_and_home(tmp_path):
     hx, hy = FRAME.to_xy(LAT0, LON0)
     w1 = FRAME.to_xy(*WAYPOINTS[1][:2])
     w2 = FRAME.to_xy(*WAYPOINTS[2][:2])
-    np.testing.assert_allclose(m.points, [[hx, hy, 540.0], [*w1, 550.0], [*w2, 620.0], [hx, hy, 620.0]], atol=1e-6)
+    # the file puts home 50 m above the ground: the vehicle arms on the ground, and climbs from there
+    g = terrain.height_at(hx, hy)
+    assert 500.0 - g == pytest.approx(50.0, abs=0.1)
+    np.testing.assert_allclose(m.points, [[hx, hy, g + 40.0], [*w1, g + 50.0], [*w2, 620.0], [hx, hy, 620.0]],
+                               atol=1e-6)
     assert m.commands == (22, 16, 19, 20) and m.end == "rtl" and m.home == home
     assert m.items == ("mission.items[1]", "mission.items[3]", "mission.items[5]", "mission.items[7]")
-    # without a takeoff the path starts at home
-    m = read_qgc_plan(write_doc(tmp_path, plan_doc([item(16, 3, *WAYPOINTS[1][:2], 50.0)], home), "n.plan"), FRAME,
-                      terrain)
-    np.testing.assert_allclose(m.points, [[hx, hy, 500.0], [*w1, 550.0]], atol=1e-6)
-    assert m.commands == (0, 16) and m.items[0] == "mission.plannedHomePosition"
+    assert len(m.notes) == 1 and "mission.plannedHomePosition puts home at 500.0 m AMSL, 50.0 m above the ground" \
+        in m.notes[0]
+    # without a takeoff the path starts at home; a home altitude within 10 m of the ground is noted nowhere
+    m = read_qgc_plan(write_doc(tmp_path, plan_doc([item(16, 3, *WAYPOINTS[1][:2], 50.0)], (LAT0, LON0, g + 3.0)),
+                                "n.plan"), FRAME, terrain)
+    np.testing.assert_allclose(m.points, [[hx, hy, g], [*w1, g + 50.0]], atol=1e-6)
+    assert m.commands == (0, 16) and m.items[0] == "mission.plannedHomePosition" and m.notes == ()
 
 
 def test_land_flies_level_to_the_landing_point(tmp_path):

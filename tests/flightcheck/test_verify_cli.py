@@ -103,11 +103,29 @@ def test_verify_flies_the_built_in_mission_and_writes_what_a_gcs_and_qgis_read(t
     assert "FEASIBLE" in page and "Z0" in page and "jacksboro-mission.plan" in page
     # what the verdict leaves out is said beside it, not only in the details
     banner = page[page.index('class="banner'):page.index("</div>", page.index('class="banner'))]
-    assert "<b>Not judged:</b>" in banner and "way home" in banner
+    assert "<b>Notes:</b>" in banner and "way home" in banner
     # on a geo site each limit's place is in latitude and longitude too, as the ground station shows it
     assert "lat, lon (deg)" in page and re.search(r'<td class="text">36\.[0-9]{6}, -84\.[0-9]{6}</td>', page)
     rows = {r["constraint"]: r for r in doc["limits"]}
     assert rows["energy"]["position"] is None and len(rows["clearance"]["position"]) == 3
+
+
+@pytest.mark.parametrize("home_altitude", [0.0, 700.0])
+def test_a_relative_mission_flies_from_the_ground_at_home_whatever_altitude_the_file_gives_home(
+        tmp_path, capsys, home_altitude):
+    # QGroundControl planning offline writes 0; the vehicle arms on the ground at home either way
+    code0, out0, _ = run(["verify", SITE, builtin_subject(MISSION), "--no-fly", "--output-dir", tmp_path / "a"], capsys)
+    doc = json.loads(builtin_subject(MISSION).read_text())
+    doc["mission"]["plannedHomePosition"][2] = home_altitude
+    off = tmp_path / "off.plan"
+    off.write_text(json.dumps(doc))
+    code, out, _ = run(["verify", SITE, off, "--no-fly", "--output-dir", tmp_path / "b"], capsys)
+    assert code == code0 == 0
+    first = [line for line in out.splitlines() if "points:" in line]
+    assert first == [line for line in out0.splitlines() if "points:" in line]  # the same path, the same clearance
+    assert f"puts home at {home_altitude:.1f} m AMSL" in out and "home is taken on the ground" in out
+    verdict = json.loads((tmp_path / "b" / "verdict.json").read_text())
+    assert any("home is taken on the ground" in n for n in verdict["subject"]["notes"])
 
 
 @pytest.mark.slow

@@ -308,12 +308,29 @@ def load_dem(path: str | os.PathLike | list, cell_size: float | None = None, ori
             z[np.isclose(z, nodata, rtol=1e-6) | (np.abs(z) > 1e30)] = np.nan
         cell_size = geo_cell if cell_size is None else cell_size
         origin = geo_origin if origin is None else origin
+    _refuse_unmarked_voids(z, name)
     if height_unit is not None:
         z *= _HEIGHT_UNITS[height_unit]
     if cell_size is None:
         raise InputError(f"{name}: [terrain].cell_size is required for a DEM without georeferencing")
     _fill(z, fill_nodata, name)
     return Terrain(z, tuple(origin) if origin is not None else (0.0, 0.0), float(cell_size), name)
+
+
+#: Heights DEM tools write for a void (SRTM and int16 rasters: -32768 and -32767; many GIS: -9999): far
+#: below any ground, so a file that holds them without declaring nodata has voids read as deep pits.
+VOID_MARKS = (-32768.0, -32767.0, -9999.0)
+
+
+def _refuse_unmarked_voids(z: np.ndarray, name: str) -> None:
+    """An InputError when ``z`` (in the file's own unit, declared nodata already NaN) holds a usual void mark."""
+    for mark in VOID_MARKS:
+        n = int(np.count_nonzero(z == mark))
+        if n:
+            raise InputError(f"{name}: {n} element(s) are exactly {mark:g}, the usual no-data mark, but the file does "
+                             f"not declare it as nodata, so they would be read as terrain at {mark:g}; declare it "
+                             f"(e.g. gdal_edit.py -a_nodata {mark:g} FILE, or NaN in a .npy) and set "
+                             f"[terrain].fill_nodata if the voids should be filled")
 
 
 def _fill(z: np.ndarray, fill_nodata: float | None, name: str) -> None:
@@ -372,8 +389,9 @@ def _tiff_declares_crs(path: Path) -> bool:
     return bool(ids & {1024, 2048, 3072, 4096})
 
 
-#: Version of the resampled grids kept by :func:`_load_georeferenced`: raise it when the resampling changes.
-RESAMPLED_CACHE_VERSION = 1
+#: Version of the resampled grids kept by :func:`_load_georeferenced`: raise it when the reading or the
+#: resampling changes (2: unmarked void marks are refused).
+RESAMPLED_CACHE_VERSION = 2
 
 
 def _resampled_cache_file(paths: list[Path], cell_size, fill_nodata, frame, height_unit=None) -> Path | None:
@@ -457,7 +475,9 @@ def _resample_georeferenced(paths: list[Path], cell_size, fill_nodata, frame, he
         raise
     except (RasterioError, OSError, ValueError) as exc:
         raise InputError(f"{name}: cannot read DEM ({type(exc).__name__}: {_one_line(exc)})") from None
-    z = np.where(np.abs(z) > 1e30, np.nan, z) * factor  # float32 rasters often mark voids -3.4e38 and say nothing
+    z = np.where(np.abs(z) > 1e30, np.nan, z)  # float32 rasters often mark voids -3.4e38 and say nothing
+    _refuse_unmarked_voids(z, name)
+    z *= factor
     _fill(z, fill_nodata, name)
     kind = "SRTM" if all(p.suffix.lower() == ".hgt" for p in paths) else "GeoTIFF"
     if len(paths) > 1:
@@ -545,6 +565,8 @@ def _to_frame(z, transform, crs, frame, cell_size, name, kind, height_unit) -> T
 
     from planner.geo import Frame, is_metric
 
+    if crs.is_geographic:
+        _require_degrees(z.shape, transform, crs, name)
     if frame is None:
         if crs.is_projected and is_metric(crs):
             frame = Frame.of(crs, f"{name}: its CRS")
@@ -558,6 +580,19 @@ def _to_frame(z, transform, crs, frame, cell_size, name, kind, height_unit) -> T
         nrows = z.shape[0]
         return Terrain(z[::-1].copy(), (c + 0.5 * a, f + (nrows - 0.5) * e), a, name, crs=frame.crs)
     return _resample(z, transform, crs, frame, cell_size, name, kind, height_unit)
+
+
+def _require_degrees(shape, transform, crs, name) -> None:
+    """An InputError unless a raster tagged with a geographic CRS has corners that are degrees of latitude and longitude."""
+    cols = np.array([0.0, shape[1], 0.0, shape[1]])
+    rows = np.array([0.0, 0.0, shape[0], shape[0]])
+    x, y = transform @ (cols, rows)
+    # the axis order the CRS declares is not the file's: GeoTIFF rasters put longitude along x
+    if not (np.all(np.abs(x) <= 360.0) and np.all(np.abs(y) <= 90.0)):
+        raise InputError(f"{name}: its CRS tag ({crs.name}) says degrees of latitude and longitude, but its corners "
+                         f"are at x {x.min():.6g} to {x.max():.6g}, y {y.min():.6g} to {y.max():.6g}: the tag is "
+                         f"wrong (metres tagged as degrees?); correct it, e.g. gdal_edit.py -a_srs EPSG:<code> "
+                         f"{name}")
 
 
 def _centre_latlon(shape, transform, crs) -> tuple[float, float]:
@@ -595,9 +630,10 @@ def _resample(z, transform, crs, frame, cell_size, name, kind, height_unit) -> T
     cols = np.array([0.5, ncols / 2.0, ncols - 1.5])
     rows = np.array([0.5, nrows / 2.0, nrows - 1.5])
     cc, rr = (g.ravel() for g in np.meshgrid(cols, rows))
-    here = np.array(forward.transform(*(transform @ (cc, rr))))
-    along_row = np.hypot(*(np.array(forward.transform(*(transform @ (cc + 1.0, rr)))) - here))
-    along_col = np.hypot(*(np.array(forward.transform(*(transform @ (cc, rr + 1.0)))) - here))
+    with np.errstate(invalid="ignore"):  # a point the frame cannot hold is inf, and refused below
+        here = np.array(forward.transform(*(transform @ (cc, rr))))
+        along_row = np.hypot(*(np.array(forward.transform(*(transform @ (cc + 1.0, rr)))) - here))
+        along_col = np.hypot(*(np.array(forward.transform(*(transform @ (cc, rr + 1.0)))) - here))
     native = float(min(along_row.min(), along_col.min()))
     if not (math.isfinite(native) and native > 0.0):
         raise InputError(f"{name}: cannot place the raster in {frame.name or frame.crs} (is it on the other side "

@@ -205,6 +205,37 @@ def test_a_utm_geotiff_in_metres_is_taken_as_it_is(tmp_path):
     assert "terrain grid (30 m cells)" in ter.grid_statement()
 
 
+@pytest.mark.parametrize("frame", [None, "EPSG:32616"])
+def test_metres_tagged_as_degrees_are_named_as_a_wrong_tag_in_one_line(tmp_path, frame, recwarn):
+    # a UTM grid whose file says WGS 84: refused as the wrong tag it is, not "outside the UTM zones"
+    z = relief(*np.mgrid[0:40, 0:50][::-1])
+    path = write_tif(tmp_path / "wrong.tif", z, "EPSG:4326", from_origin(730_000.0, 4_070_000.0, 30.0, 30.0))
+    with pytest.raises(InputError, match=r"wrong.tif: its CRS tag \(WGS 84\) says degrees .* corners are at x "
+                                         r"730000 to 731500, y 4.0688e\+06 to 4.07e\+06: the tag is wrong") as info:
+        load_dem(path, frame=None if frame is None else Frame.of(frame))
+    assert "\n" not in str(info.value) and not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+
+
+@pytest.mark.parametrize("mark", [-32768.0, -9999.0])
+def test_a_void_mark_the_file_does_not_declare_is_refused_not_read_as_a_pit(tmp_path, mark):
+    z = relief(*np.mgrid[0:40, 0:50][::-1]).astype(np.float32)
+    z[10:12, 20:25] = mark
+    path = write_tif(tmp_path / "voids.tif", z, "EPSG:32616", from_origin(730_000.0, 4_070_000.0, 30.0, 30.0))
+    with pytest.raises(InputError, match=rf"voids.tif: 10 element\(s\) are exactly {mark:g}, the usual no-data mark, "
+                                         r"but the file does not declare it as nodata"):
+        load_dem(path)
+    # declared, the same cells are voids: counted, or filled when asked
+    declared = write_tif(tmp_path / "declared.tif", z, "EPSG:32616", from_origin(730_000.0, 4_070_000.0, 30.0, 30.0),
+                         nodata=mark)
+    with pytest.raises(InputError, match=r"10 NaN or nodata element\(s\); set \[terrain\].fill_nodata"):
+        load_dem(declared)
+    assert load_dem(declared, fill_nodata=900.0).elevation.max() == 900.0
+    npy = tmp_path / "voids.npy"
+    np.save(npy, z)
+    with pytest.raises(InputError, match=r"voids.npy: 10 element\(s\) are exactly"):
+        load_dem(npy, cell_size=30.0)
+
+
 @pytest.fixture(scope="module")
 def feet_tif(tmp_path_factory):
     """NAD83 / Georgia West (EPSG:2240, x/y in US survey feet), 100 ftUS cells, heights in US survey feet.

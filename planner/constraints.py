@@ -1023,8 +1023,9 @@ class Violation:
     unit : str
         ``"m"`` or ``"deg"``.
     segment : int or None
-        Segment index (0 = start to first waypoint), or for ``max_turn`` the vertex index, or
-        None for whole-path checks.
+        Segment index (0 = start to first waypoint); for the checks of a vertex (``max_turn``,
+        ``ceiling``, ``map``) the vertex index (0 = start), or for a track the sample's; None for
+        whole-path checks.
     position : tuple of float or None
         ``(x, y, z)`` where it happens (the worst point), m.
     message : str
@@ -1417,14 +1418,14 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
         )
     for v in np.flatnonzero(P[:, 2] > lim.ceiling + TOLERANCE):
         out.append(
-            Violation("ceiling", float(P[v, 2] - lim.ceiling), "m", int(max(v - 1, 0)), _pos(P[v]),
+            Violation("ceiling", float(P[v, 2] - lim.ceiling), "m", int(v), _pos(P[v]),
                       f"vertex {v} {_fmt(P[v])} is {P[v, 2] - lim.ceiling:.1f} m above the {lim.ceiling:g} m ceiling")
         )
     x_min, x_max, y_min, y_max = scenario.terrain.extent
     outside = _outside_map(scenario, P)
     for v in np.flatnonzero(outside > TOLERANCE):
         out.append(
-            Violation("map", float(outside[v]), "m", int(max(v - 1, 0)), _pos(P[v]),
+            Violation("map", float(outside[v]), "m", int(v), _pos(P[v]),
                       f"vertex {v} {_fmt(P[v])} is {outside[v]:.1f} m outside the map "
                       f"x in [{x_min:g}, {x_max:g}], y in [{y_min:g}, {y_max:g}] m")
         )
@@ -1585,13 +1586,13 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
     over = P[:, 2] - lim.ceiling
     for a, b in _runs(over > TOLERANCE):
         i = a + int(np.argmax(over[a:b + 1]))
-        out.append(Violation("ceiling", float(over[i]), "m", max(i - 1, 0), _pos(P[i]),
+        out.append(Violation("ceiling", float(over[i]), "m", int(i), _pos(P[i]),
                              f"at {when(i)} the track is at {_fmt(P[i])}, {over[i]:.1f} m above the "
                              f"{lim.ceiling:g} m ceiling"))
     outside = _outside_map(scenario, P)
     for a, b in _runs(outside > TOLERANCE):
         i = a + int(np.argmax(outside[a:b + 1]))
-        out.append(Violation("map", float(outside[i]), "m", max(i - 1, 0), _pos(P[i]),
+        out.append(Violation("map", float(outside[i]), "m", int(i), _pos(P[i]),
                              f"at {when(i)} the track is at {_fmt(P[i])}, {outside[i]:.1f} m outside the map"))
 
     window = max(lim.min_segment, 1.0)

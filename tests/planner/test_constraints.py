@@ -271,7 +271,8 @@ def test_path_leaving_the_map_amount_is_distance_outside():
     r = check(sc, [[900.0, 500.0, 50.0], [1030.0, 500.0, 50.0], [900.0, 600.0, 50.0]])
     v = of(r, "map")
     assert len(v) == 1 and v[0].amount == pytest.approx(30.0, abs=1e-9)
-    assert v[0].position == pytest.approx((1030.0, 500.0, 50.0))
+    assert v[0].position == pytest.approx((1030.0, 500.0, 50.0)) and v[0].segment == 1  # the vertex, as its message
+    assert v[0].message.startswith("vertex 1 ")
     # past a corner: hypot(30, 40) = 50
     path = [[900.0, 900.0, 50.0], [1030.0, 1040.0, 50.0]]
     v = of(check(sc, path), "map")
@@ -305,8 +306,11 @@ def test_ceiling_exceeded():
     path = [[100.0, 500.0, 150.0], [500.0, 500.0, 250.0], [900.0, 500.0, 150.0]]
     v = of(check(sc, path), "ceiling")
     assert len(v) == 1 and v[0].amount == pytest.approx(50.0, abs=1e-9)
-    assert v[0].position == pytest.approx((500.0, 500.0, 250.0))
+    assert v[0].position == pytest.approx((500.0, 500.0, 250.0)) and v[0].segment == 1  # the vertex
     assert pv(sc, path)["ceiling"] == pytest.approx(50.0 / 200.0)
+    # the first vertex is vertex 0, not the first segment's 0 as well
+    assert of(check(sc, [[100.0, 500.0, 250.0], [500.0, 500.0, 150.0]]), "ceiling")[0].segment == 0
+    assert [x.segment for x in of(check(sc, [[100.0, 500.0, 150.0], [500.0, 500.0, 250.0]]), "ceiling")] == [1]
 
 
 def test_clearance_lost_at_a_vertex():

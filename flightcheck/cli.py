@@ -621,10 +621,11 @@ def _cmd_export(args) -> int:
     print(f"wrote {written} ({args.format}, {len(waypoints)} points, altitudes {args.altitude})")
     # written either way (the ground station may want to see it), but the exit status tells; a
     # mission is judged as read back, as `verify --no-fly` reads it: an RTL adds the way home
-    if args.format in ("qgc", "waypoints"):
+    if args.format in ("qgc", "waypoints", "geojson"):
         # by the format written, not the file's name: Mission Planner users save .txt
-        subject = mission_subject(Path(written), ".plan" if args.format == "qgc" else ".waypoints", scenario)
-    else:
+        subject = mission_subject(Path(written), {"qgc": ".plan", "waypoints": ".waypoints"}.get(args.format, ".geojson"),
+                                  scenario)
+    else:  # KML is written for people to look at; nothing reads it back
         subject = Subject("path", str(args.plan), f"plan.json, {len(waypoints)} waypoints", waypoints)
     verdict = verify_subject(scenario, subject, fly=False).verdict
     print(f"{scenario.name}: {subject.description}: {'feasible' if verdict.feasible else 'INFEASIBLE'}"

@@ -347,11 +347,13 @@ def test_export_then_verify_gives_the_same_path(tmp_path, capsys, site, fmt, suf
     P = load_subject(MISSION, site).points
     (tmp_path / "plan.json").write_text(json.dumps({"waypoints": P.tolist()}))
     out = tmp_path / f"mission{suffix}"
-    code, _, err = run(["export", SITE, tmp_path / "plan.json", "--format", fmt, "--altitude", altitude,
-                        "--output", out], capsys)
+    code, printed, err = run(["export", SITE, tmp_path / "plan.json", "--format", fmt, "--altitude", altitude,
+                              "--output", out], capsys)
     assert code == 0, err
     back = load_subject(out, site)
     np.testing.assert_allclose(back.points, P, atol=0.01)
+    # the verdict is of the file written, read back as verify reads it (not of the plan's waypoints)
+    assert f"jacksboro: {back.description}: feasible" in printed
 
 
 def test_export_kml_is_absolute_and_refuses_other_altitudes(tmp_path, capsys, site):

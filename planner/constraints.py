@@ -1054,6 +1054,10 @@ class Violation:
         }
 
 
+#: Violations :meth:`CheckReport.summary` lists (the worst of each constraint first); the rest are counted.
+SUMMARY_LINES = 20
+
+
 @dataclass(frozen=True)
 class CheckReport:
     """The outcome of :func:`check`.
@@ -1119,8 +1123,15 @@ class CheckReport:
                 f"min threat margin {self.min_threat_margin:.1f} m"
             )
         lines = [f"infeasible: {len(self.violations)} violation(s)"]
-        lines += [f"  - {v.message}" for v in self.violations]
+        lines += [f"  - {v.message}" for v in self.violations[:SUMMARY_LINES]]
+        if len(self.violations) > SUMMARY_LINES:
+            lines.append(f"  ... and {len(self.violations) - SUMMARY_LINES} more (CheckReport.violations has them all)")
         return "\n".join(lines)
+
+
+def _by(amount: float) -> str:
+    """A breach's amount for a message: one decimal, or two significant figures where that would read 0.0."""
+    return f"{amount:.1f}" if abs(amount) >= 0.05 else f"{amount:.2g}"
 
 
 def _worst_first(excess: np.ndarray) -> np.ndarray:
@@ -1397,7 +1408,7 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
         out.append(
             Violation("clearance", float(deficit[i]), "m", int(i), _pos(p),
                       f"segment {i} passes {_height_words(clear[i])} the terrain ({terrain}) at {_fmt(p)}, "
-                      f"{deficit[i]:.1f} m below the {lim.min_clearance:g} m clearance floor")
+                      f"{_by(deficit[i])} m below the {lim.min_clearance:g} m clearance floor")
         )
     excess_turn = turn - lim.max_turn
     for i in _worst_first(excess_turn):
@@ -1405,7 +1416,7 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
         out.append(
             Violation("max_turn", math.degrees(excess_turn[i]), "deg", v, _pos(P[v]),
                       f"turn of {math.degrees(turn[i]):.1f} deg at waypoint {v} {_fmt(P[v])} exceeds the "
-                      f"{math.degrees(lim.max_turn):g} deg limit by {math.degrees(excess_turn[i]):.1f} deg")
+                      f"{math.degrees(lim.max_turn):g} deg limit by {_by(math.degrees(excess_turn[i]))} deg")
         )
     excess_climb = climb - lim.max_climb
     for i in _worst_first(excess_climb):
@@ -1414,19 +1425,19 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
         out.append(
             Violation("max_climb", math.degrees(excess_climb[i]), "deg", int(i), _pos(mid),
                       f"segment {i} has a {word} of {math.degrees(climb[i]):.1f} deg at {_fmt(mid)}, "
-                      f"{math.degrees(excess_climb[i]):.1f} deg over the {math.degrees(lim.max_climb):g} deg limit")
+                      f"{_by(math.degrees(excess_climb[i]))} deg over the {math.degrees(lim.max_climb):g} deg limit")
         )
     for v in np.flatnonzero(P[:, 2] > lim.ceiling + TOLERANCE):
         out.append(
             Violation("ceiling", float(P[v, 2] - lim.ceiling), "m", int(v), _pos(P[v]),
-                      f"vertex {v} {_fmt(P[v])} is {P[v, 2] - lim.ceiling:.1f} m above the {lim.ceiling:g} m ceiling")
+                      f"vertex {v} {_fmt(P[v])} is {_by(P[v, 2] - lim.ceiling)} m above the {lim.ceiling:g} m ceiling")
         )
     x_min, x_max, y_min, y_max = scenario.terrain.extent
     outside = _outside_map(scenario, P)
     for v in np.flatnonzero(outside > TOLERANCE):
         out.append(
             Violation("map", float(outside[v]), "m", int(v), _pos(P[v]),
-                      f"vertex {v} {_fmt(P[v])} is {outside[v]:.1f} m outside the map "
+                      f"vertex {v} {_fmt(P[v])} is {_by(outside[v])} m outside the map "
                       f"x in [{x_min:g}, {x_max:g}], y in [{y_min:g}, {y_max:g}] m")
         )
     for i, j in zip(*np.nonzero(pen > TOLERANCE)):
@@ -1434,7 +1445,7 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
         th = scenario.threats[j]
         out.append(
             Violation("threat", float(pen[i, j]), "m", int(i), _pos(p),
-                      f"segment {i} enters threat {j} ({th.describe()}) {pen[i, j]:.1f} m deep at {_fmt(p)}")
+                      f"segment {i} enters threat {j} ({th.describe()}) {_by(pen[i, j])} m deep at {_fmt(p)}")
         )
     seg, zone = np.nonzero(zlen > TOLERANCE)
     for n in np.argsort(-zlen[seg, zone], kind="stable"):
@@ -1442,7 +1453,7 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
         p = at(i, zt[i, j])
         out.append(
             Violation("zone", float(zlen[i, j]), "m", i, _pos(p),
-                      f"segment {i} enters zone {scenario.zones[j].describe()} for {zlen[i, j]:.1f} m at {_fmt(p)}")
+                      f"segment {i} enters zone {scenario.zones[j].describe()} for {_by(zlen[i, j])} m at {_fmt(p)}")
         )
     return _report(out, w, P, clear, clear_t, pen, length, zlen)
 
@@ -1568,32 +1579,32 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
         terrain = "outside the map" if math.isnan(ground) else f"{ground:.1f} m"
         out.append(Violation("clearance", float(deficit[i]), "m", i, _pos(p),
                              f"at {when(i + clear_t[i])} the track is {_height_words(clear[i])} the terrain ({terrain}) "
-                             f"at {_fmt(p)}, {deficit[i]:.1f} m below the {lim.min_clearance:g} m clearance floor"))
+                             f"at {_fmt(p)}, {_by(deficit[i])} m below the {lim.min_clearance:g} m clearance floor"))
     for j in range(k):
         for a, b in _runs(pen[:, j] > TOLERANCE):
             i = a + int(np.argmax(pen[a:b + 1, j]))
             p = at(i, pen_t[i, j])
             out.append(Violation("threat", float(pen[i, j]), "m", i, _pos(p),
                                  f"at {when(i + pen_t[i, j])} the track enters threat {j} "
-                                 f"({scenario.threats[j].describe()}) {pen[i, j]:.1f} m deep at {_fmt(p)}"))
+                                 f"({scenario.threats[j].describe()}) {_by(pen[i, j])} m deep at {_fmt(p)}"))
     for j in range(zlen.shape[1]):
         for a, b in _runs(zlen[:, j] > TOLERANCE):
             inside = float(zlen[a:b + 1, j].sum())
             p = at(a, zt[a, j])
             out.append(Violation("zone", inside, "m", a, _pos(p),
                                  f"at {when(a + zt[a, j])} the track enters zone {scenario.zones[j].describe()} "
-                                 f"for {inside:.1f} m at {_fmt(p)}"))
+                                 f"for {_by(inside)} m at {_fmt(p)}"))
     over = P[:, 2] - lim.ceiling
     for a, b in _runs(over > TOLERANCE):
         i = a + int(np.argmax(over[a:b + 1]))
         out.append(Violation("ceiling", float(over[i]), "m", int(i), _pos(P[i]),
-                             f"at {when(i)} the track is at {_fmt(P[i])}, {over[i]:.1f} m above the "
+                             f"at {when(i)} the track is at {_fmt(P[i])}, {_by(over[i])} m above the "
                              f"{lim.ceiling:g} m ceiling"))
     outside = _outside_map(scenario, P)
     for a, b in _runs(outside > TOLERANCE):
         i = a + int(np.argmax(outside[a:b + 1]))
         out.append(Violation("map", float(outside[i]), "m", int(i), _pos(P[i]),
-                             f"at {when(i)} the track is at {_fmt(P[i])}, {outside[i]:.1f} m outside the map"))
+                             f"at {when(i)} the track is at {_fmt(P[i])}, {_by(outside[i])} m outside the map"))
 
     window = max(lim.min_segment, 1.0)
     s = np.concatenate([[0.0], np.cumsum(seg_len)])
@@ -1618,7 +1629,7 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
         word = "climb" if chord[worst, 2] >= 0 else "descent"
         out.append(Violation("max_climb", math.degrees(excess[worst]), "deg", i0, _pos(mid),
                              f"from {when(i0)} to {when(i1)} the track has a {word} of {math.degrees(climb[worst]):.1f} deg "
-                             f"over {window:g} m at {_fmt(mid)}, {math.degrees(excess[worst]):.1f} deg over the "
+                             f"over {window:g} m at {_fmt(mid)}, {_by(math.degrees(excess[worst]))} deg over the "
                              f"{math.degrees(lim.max_climb):g} deg limit"))
     # turn: the chord over [i, j(i)] against the chord over [j(i), j(j(i))]
     has_next = valid.copy()
@@ -1643,6 +1654,6 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
             v = int(mid_idx[worst])
             out.append(Violation("max_turn", math.degrees(excess[worst]), "deg", v, _pos(P[v]),
                                  f"at {when(v)} the track turns {math.degrees(turn[worst]):.1f} deg within {2 * window:g} m "
-                                 f"at {_fmt(P[v])}, {math.degrees(excess[worst]):.1f} deg over the "
+                                 f"at {_fmt(P[v])}, {_by(math.degrees(excess[worst]))} deg over the "
                                  f"{math.degrees(lim.max_turn):g} deg limit"))
     return _report(out, w, P, clear, clear_t, pen, length, zlen, **extremes)

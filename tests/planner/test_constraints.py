@@ -796,3 +796,20 @@ def test_the_scenario_comes_first():
                  lambda: check_track(path, make_world())):
         with pytest.raises(TypeError, match=r"takes the scenario first, then the path: a planner.Scenario"):
             call()
+
+
+def test_a_breach_too_small_for_one_decimal_is_not_said_to_be_0_0():
+    sc = make_world()
+    path = np.array(_turn_path(60.0 + 1e-6))
+    v = of(check(sc, path), "max_turn")
+    assert len(v) == 1 and "exceeds the 60 deg limit by 1e-06 deg" in v[0].message
+
+
+def test_the_summary_of_a_long_list_of_violations_stops_at_twenty_and_counts_the_rest():
+    sc = make_world(min_segment=50.0)
+    path = np.column_stack([np.linspace(100.0, 900.0, 101), np.full(101, 500.0), np.full(101, 50.0)])  # 8 m segments
+    r = check(sc, path)
+    assert len(r.violations) == 100
+    lines = r.summary().splitlines()
+    assert len(lines) == 22 and lines[0] == "infeasible: 100 violation(s)"
+    assert lines[-1] == "  ... and 80 more (CheckReport.violations has them all)"

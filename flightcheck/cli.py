@@ -576,6 +576,7 @@ def _cmd_export(args) -> int:
     import numpy as np
 
     from flightcheck import missions
+    from flightcheck.limits import FlightLimits
     from flightcheck.pipeline import verify_subject
     from flightcheck.plan_file import read_plan
     from flightcheck.subject import Subject, mission_subject
@@ -610,10 +611,11 @@ def _cmd_export(args) -> int:
         zones, left_out = missions.fence_zones(flown, zones, scenario)
         note_fence_left_out(left_out, args.output.name)
         written = missions.write_qgc_plan(args.output, waypoints, frame, terrain, altitude=args.altitude, zones=zones,
-                                          circles=circles, cruise_speed=scenario.flight.cruise_speed, end=args.end)
+                                          circles=circles, cruise_speed=scenario.flight.cruise_speed, end=args.end,
+                                          speed=FlightLimits.of(scenario).cruise_speed)
     elif args.format == "waypoints":
         written = missions.write_waypoints(args.output, waypoints, frame, terrain, altitude=args.altitude,
-                                           end=args.end)
+                                           end=args.end, speed=FlightLimits.of(scenario).cruise_speed)
     elif args.format == "geojson":
         written = missions.write_geojson_path(args.output, waypoints, frame, terrain, altitude=args.altitude)
     else:

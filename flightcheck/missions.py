@@ -23,8 +23,11 @@ Mission semantics (what a vehicle flies, as :class:`Mission.points`)
   (PX4 ``RTL_RETURN_ALT``, ArduPilot ``RTL_ALT``) when that is higher; that parameter is not in
   the mission, so check it yourself. Ends the mission.
 * Without a takeoff item the path starts at home (where the vehicle is when the mission starts).
-* :data:`SKIPPED_COMMANDS` (camera, gimbal, speed, delay and heading commands) do not move the
-  vehicle and are skipped. Everything else is refused with an :class:`InputError` naming the
+* ``DO_CHANGE_SPEED`` (178) with a ground or air speed (param 1 is 0 or 1, param 2 > 0 m/s) sets
+  the speed the mission is flown at (:attr:`Mission.speed`; several: the fastest, with a note);
+  without one the vehicle flies its own cruise setting, and flightcheck the scenario's.
+* :data:`SKIPPED_COMMANDS` (camera, gimbal, delay and heading commands, and ``DO_CHANGE_SPEED``
+  once read) do not move the vehicle and are skipped. Everything else is refused with an :class:`InputError` naming the
   item: a ComplexItem (survey, corridor scan, structure scan: the autopilot flies transects
   flightcheck has not seen), ``DO_JUMP`` (the path depends on a loop count), a loiter with a
   radius, spline waypoints, VTOL commands, ``DO_SET_HOME``, unknown commands, any flown item
@@ -45,7 +48,9 @@ further point; the mission ends at the last waypoint (``end="waypoint"``, the de
 the checker has not seen is appended, the autopilot holds there), or appends ``NAV_LAND`` there
 (``end="land"``, a vertical descent) or ``RETURN_TO_LAUNCH`` (``end="rtl"``). Reading a written
 file back gives the same path (up to the documented implicit descents), and with ``end="rtl"``
-the level flight home after it, which ``flightcheck export`` judges too.
+the level flight home after it, which ``flightcheck export`` judges too. Given the speed the path
+was judged at, a ``DO_CHANGE_SPEED`` after the takeoff sets it, so that the vehicle flies that
+speed and not its own cruise setting.
 """
 
 from __future__ import annotations
@@ -111,6 +116,10 @@ FLOWN_COMMANDS = {
 #: MAV_CMDs that do not move the vehicle and are skipped: waiting, heading, speed, camera,
 #: gimbal, servo and relay commands. A speed change alters timing, not the path; a yaw or ROI
 #: command turns the vehicle where it is.
+DO_CHANGE_SPEED = 178
+#: ``DO_CHANGE_SPEED`` param 1 values that set the horizontal speed: airspeed and ground speed.
+_HORIZONTAL_SPEED_TYPES = (0.0, 1.0)
+
 SKIPPED_COMMANDS = {
     93: "NAV_DELAY",
     112: "CONDITION_DELAY",
@@ -177,6 +186,8 @@ _FIRMWARE = {"px4": 12, "ardupilot": 3}
 _VEHICLE_QUADROTOR = 2
 
 _LARGEST_ALTITUDE = 1e6  # m; beyond any flight, and a unit mistake
+#: The fastest speed (m/s) a mission may ask for: beyond any multirotor, and a unit mistake.
+_LARGEST_SPEED = 200.0
 #: How far (m) a mission's home altitude may be off the DEM's ground under it before the verdict says so
 #: (home is taken on the ground either way): beyond the vertical error of a good DEM.
 HOME_OFF_GROUND = 10.0
@@ -230,7 +241,9 @@ class Mission:
         m/s, from a ``.plan``.
     notes : tuple of str
         How the file was read where it could not be taken at its word, one sentence each (a home
-        altitude off the ground).
+        altitude off the ground, several speeds).
+    speed : float or None
+        The speed a ``DO_CHANGE_SPEED`` sets, m/s (the fastest of several); None without one.
     """
 
     points: np.ndarray
@@ -247,6 +260,7 @@ class Mission:
     cruise_speed: float | None = None
     hover_speed: float | None = None
     notes: tuple[str, ...] = ()
+    speed: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("points", "lat_lon_alt"):
@@ -324,8 +338,14 @@ def _fly(items: list[_Item], home, frame, terrain, src: str, no_home: str = "the
         add(home_xy[0], home_xy[1], z, home[0], home[1], z, 0, 0, home[3])
 
     ended: _Item | None = None
+    speeds: list[tuple[float, str]] = []
     for it in items:
         c = it.command
+        if c == DO_CHANGE_SPEED and it.params[0] in _HORIZONTAL_SPEED_TYPES and it.params[1] > 0.0:
+            if not it.params[1] <= _LARGEST_SPEED:
+                raise InputError(f"{src}: {it.where} (DO_CHANGE_SPEED) asks for {it.params[1]:g} m/s; expected at "
+                                 f"most {_LARGEST_SPEED:g} m/s")
+            speeds.append((it.params[1], it.where))
         if c in SKIPPED_COMMANDS:
             continue
         what = f"{it.where} ({_command_name(c)})"
@@ -407,8 +427,14 @@ def _fly(items: list[_Item], home, frame, terrain, src: str, no_home: str = "the
         raise InputError(f"{src}: the mission flies nowhere: it has no takeoff, waypoint or landing item")
     end = {None: "waypoint", NAV_LAND: "land", NAV_RETURN_TO_LAUNCH: "rtl", NAV_LOITER_UNLIM: "loiter"}[
         None if ended is None else ended.command]
+    speed = None
+    if speeds:
+        speed, where = max(speeds)
+        if len({v for v, _ in speeds}) > 1:
+            notes.append(f"the mission changes speed ({', '.join(f'{v:g}' for v, _ in speeds)} m/s); flightcheck flies "
+                         f"one speed, the fastest, {speed:g} m/s ({where})")
     return (np.array(pts, dtype=float), np.array(lla, dtype=float), tuple(frs), tuple(cmds), tuple(whs), end,
-            tuple(notes))
+            tuple(notes), speed)
 
 
 def _check_home_altitude(alt: float, src: str, key: str) -> None:
@@ -566,10 +592,10 @@ def read_qgc_plan(path: str | os.PathLike, frame, terrain, extent=None) -> Missi
         values = tuple(_number(p, src, f"{where}.params[{k}]", null_ok=True) for k, p in enumerate(params))
         items.append(_Item(where, command, mav_frame, values))
 
-    pts, lla, frs, cmds, whs, end, notes = _fly(items, home, frame, terrain, src, no_home)
+    pts, lla, frs, cmds, whs, end, notes, speed = _fly(items, home, frame, terrain, src, no_home)
     zones, circles, inclusion = _read_fence(doc.get("geoFence"), src, frame, terrain, extent, home, no_home)
     return Mission(pts, lla, None if home is None else home[:3], frs, cmds, whs, src, end, zones, circles, inclusion,
-                   speeds[0], speeds[1], notes)
+                   speeds[0], speeds[1], notes, speed)
 
 
 def _read_fence(fence, src, frame, terrain, extent, home, no_home):
@@ -725,8 +751,8 @@ def read_waypoints(path: str | os.PathLike, frame, terrain) -> Mission:
         items.append(_Item(where, ints[3], ints[2], values))
     if has_home and home is None:
         raise InputError(f"{src}: no home row (line 2); expected home and the mission's items")
-    pts, lla, frs, cmds, whs, end, notes = _fly(items, home, frame, terrain, src, no_home)
-    return Mission(pts, lla, None if home is None else home[:3], frs, cmds, whs, src, end, notes=notes)
+    pts, lla, frs, cmds, whs, end, notes, speed = _fly(items, home, frame, terrain, src, no_home)
+    return Mission(pts, lla, None if home is None else home[:3], frs, cmds, whs, src, end, notes=notes, speed=speed)
 
 
 # --- GeoJSON path in ------------------------------------------------------------------------------
@@ -889,7 +915,7 @@ def _mission_altitudes(P, ground, altitude):
 
 def write_qgc_plan(path: str | os.PathLike, points_xyz, frame, terrain, altitude: str = "amsl", zones=(), circles=(),
                    inclusion=(), cruise_speed: float = 15.0, hover_speed: float = 5.0, firmware: str = "px4",
-                   end: str = "waypoint") -> Path:
+                   end: str = "waypoint", speed: float | None = None) -> Path:
     """Write the path as a QGroundControl ``.plan`` that QGroundControl loads; returns the path.
 
     Parameters
@@ -920,6 +946,10 @@ def write_qgc_plan(path: str | os.PathLike, points_xyz, frame, terrain, altitude
         ``"ardupilot"`` (3).
     end : str
         ``"waypoint"``, ``"land"`` or ``"rtl"`` (module docstring).
+    speed : float, optional
+        The speed the path was judged at, m/s: written as a ``DO_CHANGE_SPEED`` (ground speed)
+        after the takeoff, so that the vehicle flies it. Without, the vehicle flies its own cruise
+        setting.
     """
     path = Path(path)
     src = str(path)
@@ -946,7 +976,11 @@ def write_qgc_plan(path: str | os.PathLike, points_xyz, frame, terrain, altitude
         }
 
     items = [item(1, NAV_TAKEOFF, 0, param7[0], shown[0], P[0, 2])]
-    items += [item(k + 1, NAV_WAYPOINT, k, param7[k], shown[k], P[k, 2]) for k in range(1, len(P))]
+    if speed is not None:  # as QGroundControl writes its "change speed" item: ground speed, throttle unchanged
+        items.append({"autoContinue": True, "command": DO_CHANGE_SPEED, "doJumpId": 2, "frame": 2,
+                      "params": [1, _speed(speed, src), -1, 0, 0, 0, 0], "type": "SimpleItem"})
+    first = len(items)
+    items += [item(first + k, NAV_WAYPOINT, k, param7[k], shown[k], P[k, 2]) for k in range(1, len(P))]
     if end == "land":
         g = float(ground[-1])
         land7 = {"amsl": g, "relative": g - float(ground[0]), "terrain": g, "terrain_frame": 0.0}[altitude]
@@ -1064,12 +1098,21 @@ def _write_fence(frame, zones, circles, inclusion, src) -> dict:
     return {"circles": circle_docs, "polygons": polygons, "version": 2}
 
 
+def _speed(speed: float, src: str) -> float:
+    """``speed`` as a float if it is a speed a mission can set (> 0 m/s, at most :data:`_LARGEST_SPEED`)."""
+    value = float(speed)
+    if not 0.0 < value <= _LARGEST_SPEED:
+        raise InputError(f"{src}: speed must be above 0 and at most {_LARGEST_SPEED:g} m/s, got {speed!r}")
+    return value
+
+
 def write_waypoints(path: str | os.PathLike, points_xyz, frame, terrain, altitude: str = "amsl",
-                    end: str = "waypoint") -> Path:
+                    end: str = "waypoint", speed: float | None = None) -> Path:
     """Write the path as a ``QGC WPL 110`` mission (Mission Planner, ArduPilot); returns the path.
 
-    Row 0 is home (the ground under the start, frame 0), then a takeoff at the start and a
-    waypoint at every further point, as :func:`write_qgc_plan`. ``altitude``: ``"amsl"``
+    Row 0 is home (the ground under the start, frame 0), then a takeoff at the start (and with
+    ``speed``, m/s, a ``DO_CHANGE_SPEED`` to it) and a waypoint at every further point, as
+    :func:`write_qgc_plan`. ``altitude``: ``"amsl"``
     (frame 0), ``"relative"`` (frame 3, above home) or ``"terrain"`` (frame 10, above the
     terrain: ArduPilot follows its own terrain data there). Unused params are written as 0.
     """
@@ -1082,13 +1125,16 @@ def write_waypoints(path: str | os.PathLike, points_xyz, frame, terrain, altitud
     mav_frame = {"amsl": 0, "relative": 3, "terrain": 10}[altitude]
     alt = {"amsl": P[:, 2], "relative": P[:, 2] - ground[0], "terrain": P[:, 2] - ground}[altitude]
 
-    def row(index, current, fr, command, la, lo, al):
-        return "\t".join([str(index), str(current), str(fr), str(command), "0", "0", "0", "0",
+    def row(index, current, fr, command, la, lo, al, params=("0", "0", "0", "0")):
+        return "\t".join([str(index), str(current), str(fr), str(command), *params,
                           f"{la:.10f}", f"{lo:.10f}", f"{al:.6f}", "1"])
 
     rows = ["QGC WPL 110", row(0, 1, 0, NAV_WAYPOINT, lat[0], lon[0], ground[0]),
             row(1, 0, mav_frame, NAV_TAKEOFF, lat[0], lon[0], alt[0])]
-    rows += [row(k + 1, 0, mav_frame, NAV_WAYPOINT, lat[k], lon[k], alt[k]) for k in range(1, len(P))]
+    if speed is not None:  # ground speed (param 1 = 1), throttle unchanged (param 3 = -1)
+        rows.append(row(2, 0, 0, DO_CHANGE_SPEED, 0.0, 0.0, 0.0, ("1", repr(_speed(speed, src)), "-1", "0")))
+    first = len(rows) - 1  # the index of the next row: the header is not one
+    rows += [row(first + k - 1, 0, mav_frame, NAV_WAYPOINT, lat[k], lon[k], alt[k]) for k in range(1, len(P))]
     if end == "land":
         g = float(ground[-1])
         land = {"amsl": g, "relative": g - float(ground[0]), "terrain": 0.0}[altitude]

@@ -247,6 +247,9 @@ def subject_scenario(scenario, subject):
         # as a site first (no endpoints to refuse): a start inside the file's own fence is a verdict, not bad input
         scenario = scenario.with_(zones=tuple(scenario.zones) + tuple(subject.zones) + tuple(subject.inclusion),
                                   threats=tuple(scenario.threats) + tuple(subject.threats), start=None, goal=None)
+    if subject.speed is not None and subject.speed != scenario.flight.cruise_speed:
+        # the vehicle flies the mission's own speed; the limits still keep it within the aircraft's
+        scenario = scenario.with_(flight=replace(scenario.flight, cruise_speed=subject.speed))
     if scenario.start is None or scenario.goal is None:
         P = np.asarray(subject.points, dtype=float)
         ends = _with_ends(scenario, P[0] if scenario.start is None else scenario.start,
@@ -432,7 +435,8 @@ def write_outputs(scenario, result: CheckResult, output_dir) -> dict[str, Path]:
                     out / "mission.plan", result.path, scenario.frame, scenario.terrain,
                     zones=zones,
                     circles=tuple(t for t in scenario.threats if t.shape == "cylinder"),
-                    inclusion=inclusion, cruise_speed=scenario.flight.cruise_speed, end=end)
+                    inclusion=inclusion, cruise_speed=scenario.flight.cruise_speed, end=end,
+                    speed=_judged_speed(result))
             if result.flight is not None:
                 files["flight_geojson"] = missions.write_geojson_path(out / "flight.geojson", result.flight.p,
                                                                       scenario.frame, name="flown track")
@@ -450,6 +454,14 @@ def write_outputs(scenario, result: CheckResult, output_dir) -> dict[str, Path]:
         print(f"flightcheck: note: {out} also holds {', '.join(stale)} from an earlier run, not from this one",
               file=sys.stderr)
     return files
+
+
+def _judged_speed(result: CheckResult) -> float | None:
+    """The speed a mission written back should set, m/s: the one its path was smoothed and flown at, else the
+    one the subject's own mission set (None: the vehicle flies its own cruise setting, as nothing judged one)."""
+    if result.smoothing is not None and result.flight is not None and result.limits is not None:
+        return result.limits.cruise_speed
+    return None if result.subject is None else result.subject.speed
 
 
 def note_fence_left_out(zones, file_name: str) -> None:

@@ -65,6 +65,8 @@ class Subject:
     notes : tuple of str
         How the file was read where it could not be taken at its word (a home altitude off the
         ground), and what was read but not judged (take-off and landing legs), one sentence each.
+    speed : float or None
+        The speed a mission sets (``DO_CHANGE_SPEED``), m/s: flown in place of ``[flight].cruise_speed``.
     """
 
     kind: str
@@ -79,6 +81,7 @@ class Subject:
     inclusion: tuple = ()
     end: str = "waypoint"
     notes: tuple = ()
+    speed: float | None = None
 
 
 def load_subject(path, scenario) -> Subject:
@@ -237,15 +240,18 @@ def mission_subject(path: Path, suffix: str, scenario) -> Subject:
         raise InputError(f"{path}: the mission flies {len(mission.points)} point; expected a path of at least 2")
     return Subject("path", str(path), f"{what}, {len(mission.points)} points", mission.points,
                    zones=tuple(mission.zones), threats=tuple(mission.circles), inclusion=tuple(mission.inclusion),
-                   end=mission.end, notes=_mission_notes(mission))
+                   end=mission.end, notes=_mission_notes(mission, scenario), speed=mission.speed)
 
 
-def _mission_notes(mission) -> tuple[str, ...]:
-    """How the mission was read (:attr:`Mission.notes`), then what it flies that the verdict does not judge: the
-    vertical legs at either end, the way home."""
+def _mission_notes(mission, scenario) -> tuple[str, ...]:
+    """How the mission was read (:attr:`Mission.notes`, its own speed), then what it flies that the verdict does
+    not judge: the vertical legs at either end, the way home."""
     from flightcheck import missions
 
     notes = list(mission.notes)
+    if mission.speed is not None and mission.speed != scenario.flight.cruise_speed:
+        notes.append(f"flown at the mission's own speed, {mission.speed:g} m/s (DO_CHANGE_SPEED), not "
+                     f"[flight].cruise_speed {scenario.flight.cruise_speed:g} m/s")
     if missions.NAV_TAKEOFF in mission.commands:
         notes.append("the vertical take-off climb from home to the first point is not part of the checked path")
     if mission.end in ("land", "rtl"):

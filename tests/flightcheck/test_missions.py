@@ -655,3 +655,50 @@ def test_csv_tracks(tmp_path):
         one_line(e)
     with pytest.raises(InputError, match="track file not found"):
         read_track(tmp_path / "missing.csv", FRAME)
+
+
+def test_do_change_speed_sets_the_speed_the_mission_is_flown_at(tmp_path):
+    terrain = plane_terrain()
+    w1, w2 = WAYPOINTS[1][:2], WAYPOINTS[2][:2]
+
+    def speed_item(speed, kind=1.0, seq=2):
+        it = item(178, 2, p1=kind, seq=seq)
+        it["params"][1] = speed
+        return it
+
+    def read(items, name):
+        return read_qgc_plan(write_doc(tmp_path, plan_doc(items), name), FRAME, terrain)
+
+    fly = [item(22, 3, None, None, 40.0), item(16, 3, *w1, 50.0, seq=3), item(16, 3, *w2, 60.0, seq=4)]
+    assert read(fly, "none.plan").speed is None and read(fly, "none.plan").notes == ()
+    m = read([fly[0], speed_item(7.5), *fly[1:]], "one.plan")
+    assert m.speed == 7.5 and m.notes == ()
+    # a climb speed (param 1 = 2) or "no change" (-1) sets no horizontal speed
+    assert read([fly[0], speed_item(3.0, kind=2.0), speed_item(-1.0), *fly[1:]], "climb.plan").speed is None
+    # several: the fastest, said
+    m = read([fly[0], speed_item(6.0), fly[1], speed_item(9.0, seq=5), fly[2]], "two.plan")
+    assert m.speed == 9.0 and "the mission changes speed (6, 9 m/s); flightcheck flies one speed, the fastest" \
+        in m.notes[0]
+    with pytest.raises(InputError, match=r"mission.items\[1\] \(DO_CHANGE_SPEED\) asks for 900 m/s"):
+        read([fly[0], speed_item(900.0), *fly[1:]], "fast.plan")
+
+
+@pytest.mark.parametrize("fmt", ["qgc", "waypoints"])
+def test_a_written_mission_sets_the_speed_it_was_judged_at_and_reads_back_the_same(tmp_path, fmt):
+    terrain = plane_terrain()
+    P = path_over(terrain)
+    if fmt == "qgc":
+        written = write_qgc_plan(tmp_path / "m.plan", P, FRAME, terrain, speed=6.5)
+        doc = json.loads(written.read_text())
+        items = doc["mission"]["items"]
+        assert [i["doJumpId"] for i in items] == list(range(1, len(items) + 1))
+        assert items[1]["command"] == 178 and items[1]["params"][:3] == [1, 6.5, -1]
+        back = read_qgc_plan(written, FRAME, terrain)
+    else:
+        written = write_waypoints(tmp_path / "m.waypoints", P, FRAME, terrain, speed=6.5)
+        rows = [line.split("\t") for line in written.read_text().splitlines()[1:]]
+        assert [int(r[0]) for r in rows] == list(range(len(rows)))
+        assert rows[2][3] == "178" and rows[2][4:7] == ["1", "6.5", "-1"]
+        back = read_waypoints(written, FRAME, terrain)
+    assert back.speed == 6.5
+    np.testing.assert_allclose(back.points, P, atol=0.01)

@@ -128,6 +128,24 @@ def test_a_relative_mission_flies_from_the_ground_at_home_whatever_altitude_the_
     assert any("home is taken on the ground" in n for n in verdict["subject"]["notes"])
 
 
+def test_a_mission_is_judged_at_its_own_speed_and_written_back_with_it(tmp_path, capsys):
+    doc = json.loads(builtin_subject(MISSION).read_text())
+    items = doc["mission"]["items"]
+    items.insert(1, {"autoContinue": True, "command": 178, "doJumpId": 2, "frame": 2, "params": [1, 4.0, -1, 0, 0, 0, 0],
+                     "type": "SimpleItem"})
+    for k, it in enumerate(items):
+        it["doJumpId"] = k + 1
+    slow = tmp_path / "slow.plan"
+    slow.write_text(json.dumps(doc))
+    code, out, err = run(["verify", SITE, slow, "--no-fly", "--output-dir", tmp_path / "out"], capsys)
+    assert code == 0, err
+    assert "flown at the mission's own speed, 4 m/s (DO_CHANGE_SPEED), not [flight].cruise_speed" in out
+    verdict = json.loads((tmp_path / "out" / "verdict.json").read_text())
+    assert verdict["aircraft"]["cruise_speed"] == 4.0
+    back = json.loads((tmp_path / "out" / "mission.plan").read_text())["mission"]["items"]
+    assert [it["params"][1] for it in back if it["command"] == 178] == [4.0]
+
+
 @pytest.mark.slow
 @pytest.mark.casadi
 @pytest.mark.jsbsim

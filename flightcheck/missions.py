@@ -268,6 +268,14 @@ class Mission:
             a.setflags(write=False)
             object.__setattr__(self, name, a)
 
+    @property
+    def altitude_reference(self) -> str:
+        """What the mission's own positions measure altitude from when they all agree: ``"amsl"``, ``"relative"``
+        (above home) or ``"terrain"`` (frame 10); ``"amsl"`` when they differ."""
+        kinds = {GLOBAL_FRAMES[f] for f, c in zip(self.frames, self.commands)
+                 if c in (NAV_TAKEOFF, NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LOITER_UNLIM) and f in GLOBAL_FRAMES}
+        return kinds.pop() if len(kinds) == 1 else "amsl"
+
 
 # --- one item to fly ------------------------------------------------------------------------------
 

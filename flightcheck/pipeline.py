@@ -426,13 +426,15 @@ def write_outputs(scenario, result: CheckResult, output_dir) -> dict[str, Path]:
         inclusion = () if subject is None else tuple(subject.inclusion)
         # a mission's inclusion fences go back as inclusion fences, its landing or return as it was
         end = subject.end if subject is not None and subject.end in ("land", "rtl") else "waypoint"
+        # its altitudes measured as they were: above home, or above the terrain the vehicle knows (frame 10)
+        altitude = {"relative": "relative", "terrain": "terrain_frame"}.get(getattr(subject, "altitude", ""), "amsl")
         try:
             if result.path is not None:
                 zones = tuple(z for z in scenario.zones if not any(z is i for i in inclusion))
                 zones, left_out = missions.fence_zones(result.path, zones, scenario)
                 note_fence_left_out(left_out, "mission.plan")
                 files["mission"] = missions.write_qgc_plan(
-                    out / "mission.plan", result.path, scenario.frame, scenario.terrain,
+                    out / "mission.plan", result.path, scenario.frame, scenario.terrain, altitude=altitude,
                     zones=zones,
                     circles=tuple(t for t in scenario.threats if t.shape == "cylinder"),
                     inclusion=inclusion, cruise_speed=scenario.flight.cruise_speed, end=end,

@@ -67,6 +67,9 @@ class Subject:
         ground), and what was read but not judged (take-off and landing legs), one sentence each.
     speed : float or None
         The speed a mission sets (``DO_CHANGE_SPEED``), m/s: flown in place of ``[flight].cruise_speed``.
+    altitude : str
+        What a mission's altitudes are measured from (:attr:`Mission.altitude_reference`), so that the
+        mission written back measures them the same way.
     """
 
     kind: str
@@ -82,6 +85,7 @@ class Subject:
     end: str = "waypoint"
     notes: tuple = ()
     speed: float | None = None
+    altitude: str = "amsl"
 
 
 def load_subject(path, scenario) -> Subject:
@@ -240,7 +244,8 @@ def mission_subject(path: Path, suffix: str, scenario) -> Subject:
         raise InputError(f"{path}: the mission flies {len(mission.points)} point; expected a path of at least 2")
     return Subject("path", str(path), f"{what}, {len(mission.points)} points", mission.points,
                    zones=tuple(mission.zones), threats=tuple(mission.circles), inclusion=tuple(mission.inclusion),
-                   end=mission.end, notes=_mission_notes(mission, scenario), speed=mission.speed)
+                   end=mission.end, notes=_mission_notes(mission, scenario), speed=mission.speed,
+                   altitude=mission.altitude_reference)
 
 
 def _mission_notes(mission, scenario) -> tuple[str, ...]:

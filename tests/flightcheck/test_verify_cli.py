@@ -128,6 +128,17 @@ def test_a_relative_mission_flies_from_the_ground_at_home_whatever_altitude_the_
     assert any("home is taken on the ground" in n for n in verdict["subject"]["notes"])
 
 
+@pytest.mark.parametrize("altitude, frame", [("relative", 3), ("amsl", 0), ("terrain_frame", 10)])
+def test_a_mission_comes_back_with_its_altitudes_measured_as_it_measured_them(tmp_path, capsys, site, altitude, frame):
+    P = load_subject(MISSION, site).points
+    given = missions.write_qgc_plan(tmp_path / "given.plan", P, site.frame, site.terrain, altitude=altitude)
+    code, _, err = run(["verify", SITE, given, "--no-fly", "--output-dir", tmp_path / "out"], capsys)
+    assert code == 0, err
+    back = json.loads((tmp_path / "out" / "mission.plan").read_text())["mission"]["items"]
+    assert {it["frame"] for it in back if it["command"] in (16, 22)} == {frame}
+    np.testing.assert_allclose(load_subject(tmp_path / "out" / "mission.plan", site).points, P, atol=0.01)
+
+
 def test_a_mission_is_judged_at_its_own_speed_and_written_back_with_it(tmp_path, capsys):
     doc = json.loads(builtin_subject(MISSION).read_text())
     items = doc["mission"]["items"]

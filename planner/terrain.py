@@ -693,12 +693,31 @@ def _resample(z, transform, crs, frame, cell_size, name, kind, height_unit) -> T
     missing = int(np.count_nonzero(~np.isfinite(out)))
     if missing:
         raise InputError(f"{name}: {missing} cell(s) of the grid resampled to {frame.name or frame.crs} have no source "
-                         f"value")
+                         f"value{_outside_area_of_use(z.shape, transform, crs, frame)}")
     source = f"{_crs_label(crs)} {_resolution_label(transform, crs)} {kind}"
     if height_unit:
         source += f" (heights converted from {height_unit} to m)"
     resampled = f"{source}, resampled bilinearly to {cell:g} m cells in {_crs_label(frame.crs)}"
     return Terrain(out[::-1].copy(), (x0, y0), cell, name, crs=frame.crs, resampled_from=resampled)
+
+
+def _outside_area_of_use(shape, transform, crs, frame) -> str:
+    """``"; <why>"`` when the raster's centre lies outside the area ``frame``'s CRS is defined for, else "".
+
+    Outside it PROJ may choose another datum transformation for GDAL's warp than for the grid's
+    outline, and the two no longer meet.
+    """
+    from pyproj import CRS
+
+    area = CRS.from_user_input(frame.crs).area_of_use
+    if area is None:
+        return ""
+    lat, lon = _centre_latlon(shape, transform, crs)
+    if area.west <= lon <= area.east and area.south <= lat <= area.north:
+        return ""
+    return (f"; the DEM is at {lat:.3f} N, {lon:.3f} E, outside the area {frame.name or frame.crs} is made for "
+            f"({area.name.rstrip('.')}: {area.west:g} to {area.east:g} E, {area.south:g} to {area.north:g} N): "
+            f"choose a CRS for the site, such as its UTM zone")
 
 
 def _round_down(value: float, digits: int) -> float:

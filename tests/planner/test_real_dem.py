@@ -236,6 +236,20 @@ def test_a_void_mark_the_file_does_not_declare_is_refused_not_read_as_a_pit(tmp_
         load_dem(npy, cell_size=30.0)
 
 
+def test_a_grid_that_cannot_be_resampled_says_when_the_crs_is_made_for_another_place():
+    from pyproj import CRS
+
+    from planner.terrain import _outside_area_of_use
+
+    # a UTM 33N raster (15 E, 47 N) and the Swiss grid, defined for 5.96 to 10.49 E
+    utm33 = CRS.from_user_input("EPSG:32633")
+    where = (100, 100), from_origin(500_000.0, 5_202_000.0, 20.0, 20.0), utm33
+    said = _outside_area_of_use(*where, Frame.of("EPSG:2056"))
+    assert said.startswith("; the DEM is at 46.9") and "outside the area CH1903+ / LV95 is made for (" in said
+    assert "Switzerland: 5.96 to 10.49 E" in said and said.endswith("choose a CRS for the site, such as its UTM zone")
+    assert _outside_area_of_use(*where, Frame.of("EPSG:32633")) == ""
+
+
 @pytest.fixture(scope="module")
 def feet_tif(tmp_path_factory):
     """NAD83 / Georgia West (EPSG:2240, x/y in US survey feet), 100 ftUS cells, heights in US survey feet.

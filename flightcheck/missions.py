@@ -69,6 +69,7 @@ import numpy as np
 
 from planner.errors import InputError
 from planner.files import atomic_write_text, parse_json, read_head, read_text
+from planner.geo import require_lonlat_geojson
 from planner.scenario import MAX_MAGNITUDE
 from planner.threats import Threat
 from planner.zones import Zone
@@ -778,13 +779,15 @@ def read_geojson_path(path: str | os.PathLike, frame, terrain=None) -> Mission:
     ``"amsl"`` (default; metres above mean sea level, the DEM's datum — note that RFC 7946
     specifies heights above the WGS 84 ellipsoid, which differ by the geoid undulation, up to
     ~100 m; flightcheck does not apply it), ``"relative"`` (above the property ``home_altitude``,
-    m AMSL) or ``"terrain"`` (above the DEM). Features of other geometry types are ignored.
+    m AMSL) or ``"terrain"`` (above the DEM; ``"agl"`` is the same). Features of other geometry types are
+    ignored. A file that declares another CRS (the 2008 form's ``crs`` member) is refused.
     """
     path = Path(path)
     src = str(path)
     doc = _load_json(path, "GeoJSON path")
     if not isinstance(doc, dict):
         raise InputError(f"{src}: expected a GeoJSON object, got {_json_kind(doc)}")
+    require_lonlat_geojson(doc, src)
     props: dict = {}
     kind = doc.get("type")
     where = "the geometry"
@@ -811,9 +814,10 @@ def read_geojson_path(path: str | os.PathLike, frame, terrain=None) -> Mission:
     if len(coords) < 2:
         raise InputError(f"{src}: {where}.coordinates must hold at least 2 positions, got {len(coords)}")
     ref = props.get("altitude_ref", "amsl")
+    ref = "terrain" if ref == "agl" else ref  # the word zones and the scenario's positions use
     if ref not in GEOJSON_ALTITUDE_REFS:
         raise InputError(f"{src}: properties.altitude_ref is {json.dumps(ref)}; expected one of "
-                         f"{', '.join(GEOJSON_ALTITUDE_REFS)}")
+                         f"{', '.join(GEOJSON_ALTITUDE_REFS)} (or agl, the same as terrain)")
     home_alt = None
     if ref == "relative":
         if "home_altitude" not in props:

@@ -175,6 +175,27 @@ def _between(source_crs: str, target_crs: str):
     return Transformer.from_crs(source_crs, target_crs, always_xy=True)
 
 
+#: ``crs`` names of the pre-RFC 7946 GeoJSON form that mean longitude and latitude on WGS 84, as RFC 7946 itself.
+_GEOJSON_LONLAT = ("urn:ogc:def:crs:OGC:1.3:CRS84", "urn:ogc:def:crs:OGC::CRS84", "EPSG:4326",
+                   "urn:ogc:def:crs:EPSG::4326", "urn:ogc:def:crs:EPSG:6.6:4326")
+
+
+def require_lonlat_geojson(doc: dict, source: str) -> None:
+    """An InputError when a GeoJSON document declares (the 2008 form's ``crs`` member) a CRS other than lon/lat.
+
+    RFC 7946 GeoJSON is longitude and latitude on WGS 84, and so is what flightcheck reads; a file
+    exported in a projected CRS would otherwise fail on its first coordinate as "not a place on Earth".
+    """
+    crs = doc.get("crs")
+    if not isinstance(crs, dict):
+        return
+    props = crs.get("properties")
+    name = props.get("name") if isinstance(props, dict) else None
+    if isinstance(name, str) and name.strip() not in _GEOJSON_LONLAT:
+        raise InputError(f"{source}: declares its coordinates in {_short(name.strip())} (its \"crs\" member); GeoJSON "
+                         f"is read as longitude, latitude on WGS 84 (RFC 7946): export it in EPSG:4326")
+
+
 def _short(text, limit: int = 60) -> str:
     text = " ".join(str(text).split())  # WKT spans lines: a message stays one line
     return text if len(text) <= limit else text[: limit - 3] + "..."

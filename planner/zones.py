@@ -501,6 +501,9 @@ def read_geojson(path: Path, frame, source: str, defaults: dict | None = None) -
     doc = parse_json(text, source, "GeoJSON document")
     if not isinstance(doc, dict):
         raise InputError(f"{source}: expected a GeoJSON object (FeatureCollection, Feature or Polygon)")
+    from planner.geo import require_lonlat_geojson
+
+    require_lonlat_geojson(doc, source)
     kind = doc.get("type")
     if kind == "FeatureCollection":
         features = doc.get("features")

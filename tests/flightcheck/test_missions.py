@@ -508,6 +508,14 @@ def test_geojson_forms_and_errors(tmp_path):
     for name, doc in forms.items():
         path = write_doc(tmp_path, doc, f"{name}.geojson")
         np.testing.assert_allclose(read_geojson_path(path, FRAME, terrain).points, want, atol=1e-9)
+    # the 2008 form naming WGS 84 lon/lat is RFC 7946's own; "agl" is "terrain", as zones and positions say it
+    lonlat = {**forms["collection"], "crs": {"type": "name", "properties": {"name": "urn:ogc:def:crs:OGC:1.3:CRS84"}}}
+    np.testing.assert_allclose(read_geojson_path(write_doc(tmp_path, lonlat, "crs84.geojson"), FRAME, terrain).points,
+                               want, atol=1e-9)
+    above = [{"type": "Feature", "properties": {"altitude_ref": ref}, "geometry": line} for ref in ("agl", "terrain")]
+    agl, terrain_ref = (read_geojson_path(write_doc(tmp_path, d, f"{k}.geojson"), FRAME, terrain) for k, d in
+                        enumerate(above))
+    np.testing.assert_array_equal(agl.points, terrain_ref.points)
     for doc, match in (
         ({"type": "LineString", "coordinates": [[8.2, 46.5], [8.21, 46.5]]}, r"coordinates\[0\] must be "
                                                                              r"\[longitude, latitude, altitude\]"),
@@ -516,6 +524,10 @@ def test_geojson_forms_and_errors(tmp_path):
         ({"type": "Feature", "properties": {"altitude_ref": "ellipsoid"}, "geometry": line}, "altitude_ref is "
                                                                                              '"ellipsoid"'),
         ({"type": "Feature", "properties": {"altitude_ref": "relative"}, "geometry": line}, "home_altitude"),
+        ({"type": "FeatureCollection", "crs": {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::32632"}},
+          "features": [{"type": "Feature", "properties": {}, "geometry": line}]},
+         r"declares its coordinates in urn:ogc:def:crs:EPSG::32632 \(its \"crs\" member\); GeoJSON is read as "
+         r"longitude, latitude on WGS 84 \(RFC 7946\): export it in EPSG:4326"),
     ):
         with pytest.raises(InputError, match=match) as e:
             read_geojson_path(write_doc(tmp_path, doc, "bad.geojson"), FRAME, terrain)

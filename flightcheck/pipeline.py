@@ -439,9 +439,12 @@ def write_outputs(scenario, result: CheckResult, output_dir) -> dict[str, Path]:
                     circles=tuple(t for t in scenario.threats if t.shape == "cylinder"),
                     inclusion=inclusion, cruise_speed=scenario.flight.cruise_speed, end=end,
                     speed=_judged_speed(result))
-            if result.flight is not None:
-                files["flight_geojson"] = missions.write_geojson_path(out / "flight.geojson", result.flight.p,
-                                                                      scenario.frame, name="flown track")
+            # the track flown: by the simulator, or by the vehicle whose log is judged
+            flown = result.flight.p if result.flight is not None else (
+                subject.points if subject is not None and subject.kind == "track" else None)
+            if flown is not None:
+                files["flight_geojson"] = missions.write_geojson_path(out / "flight.geojson", flown, scenario.frame,
+                                                                      name="flown track")
         except InputError as exc:
             import sys
 

@@ -194,6 +194,9 @@ def test_verify_takes_plan_json_trajectory_and_track_csvs(tmp_path, capsys, site
     assert doc["subject"]["kind"] == "track" and doc["stage"] == "track"
     # the mission's own feasible polyline, flown: feasible as a track too
     assert code == 0 and doc["feasible"], err
+    # and the track goes back out for QGIS, as a simulated flight's does
+    line = json.loads((tmp_path / "b" / "flight.geojson").read_text())["features"][0]["geometry"]["coordinates"]
+    np.testing.assert_allclose(np.array(line)[:, :2], np.column_stack([lon, lat]), atol=1e-9)
 
 
 def test_verify_a_ulog_track(tmp_path, capsys, site):

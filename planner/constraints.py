@@ -1167,7 +1167,7 @@ def _point_problems(scenario, point, name: str) -> list[tuple[str, str]]:
         return [(f"{name} {_fmt(pt)} is outside the map", f"[terrain] covers x in [{x0:g}, {x1:g}], y in [{y0:g}, {y1:g}] m")]
     out = []
     if pt[2] - ground < lim.min_clearance - TOLERANCE:
-        out.append((f"{name} {_fmt(pt)} is {pt[2] - ground:.1f} m above the terrain, below the "
+        out.append((f"{name} {_fmt(pt)} is {_height_words(pt[2] - ground)} the terrain, below the "
                     f"{lim.min_clearance:g} m clearance floor", f"terrain {ground:.1f} m, [limits].min_clearance"))
     if pt[2] > lim.ceiling + TOLERANCE:
         out.append((f"{name} {_fmt(pt)} is above the {lim.ceiling:g} m ceiling", "[limits].ceiling"))

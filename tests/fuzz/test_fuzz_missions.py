@@ -155,7 +155,10 @@ def _whole_outputs(verdict: Path) -> None:
     assert (out / "report.html").read_text().endswith("</body></html>\n")
     if (out / "mission.plan").exists():
         assert json.loads((out / "mission.plan").read_text())["fileType"] == "Plan"
-    assert {p.name for p in out.iterdir()} <= {"verdict.json", "report.html", "mission.plan"}, list(out.iterdir())
+    if (out / "flight.geojson").exists():  # a flown track, for QGIS
+        assert json.loads((out / "flight.geojson").read_text())["type"] == "FeatureCollection"
+    allowed = {"verdict.json", "report.html", "mission.plan", "flight.geojson"}
+    assert {p.name for p in out.iterdir()} <= allowed, list(out.iterdir())
 
 
 def fuzz_verify(files: dict[str, bytes], scenario, subject, *, figures: bool = False) -> int:

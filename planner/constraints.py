@@ -1031,6 +1031,9 @@ class Violation:
     message : str
         A sentence for people, e.g. ``"segment 3 passes 7.7 m above the terrain (61.0 m) at (640.2,
         410.7, 68.7), 12.3 m below the 20 m clearance floor"``.
+    time : float or None
+        For a track judged with its times (:func:`check_track`), when it happens, s, as the
+        message says it; None otherwise.
     """
 
     constraint: str
@@ -1039,6 +1042,7 @@ class Violation:
     segment: int | None
     position: tuple[float, float, float] | None
     message: str
+    time: float | None = None
 
     def __str__(self) -> str:
         return self.message
@@ -1051,6 +1055,7 @@ class Violation:
             "segment": self.segment,
             "position": None if self.position is None else list(self.position),
             "message": self.message,
+            "time": self.time,
         }
 
 
@@ -1081,21 +1086,21 @@ class CheckReport:
     zone_inside : float
         Length of the path inside no-fly zones, m, summed over zones (0 without any).
     max_climb_deg : float
-        Steepest climb or descent reached, deg, over the windows :func:`check_track` judges
-        climb on; NaN from :func:`check` (its kernel only measures an angle beyond the limit)
-        and for a track shorter than one window.
+        Steepest climb or descent reached, deg: of a segment (:func:`check`), or over the windows
+        :func:`check_track` judges climb on (NaN for a track shorter than one window).
     max_climb_position : tuple of float or None
-        Midpoint of that window's chord, m (where a ``max_climb`` violation is placed).
+        Midpoint of that segment or window's chord, m (where a ``max_climb`` violation is placed).
     max_climb_index : int or None
-        The window's first sample.
+        The segment, or the window's first sample.
     max_turn_deg : float
-        Largest heading change reached, deg, between consecutive windows where both have a
-        meaningful heading (:func:`check_track`); NaN from :func:`check` and where no pair of
-        windows has one.
+        Largest heading change reached, deg: at a vertex (:func:`check`; NaN for a path of one
+        segment), or between consecutive windows where both have a meaningful heading
+        (:func:`check_track`; NaN where no pair of windows has one).
     max_turn_position : tuple of float or None
-        The sample between the two windows, m (where a ``max_turn`` violation is placed).
+        The vertex, or the sample between the two windows, m (where a ``max_turn`` violation is
+        placed).
     max_turn_index : int or None
-        That sample's index.
+        That vertex's or sample's index.
     """
 
     feasible: bool
@@ -1217,10 +1222,12 @@ def point_problems(scenario, point, name: str) -> list[str]:
 
 
 def _exact_segments(w: KernelWorld, P: np.ndarray) -> tuple[np.ndarray, ...]:
-    """:func:`_path_segments` of one path ``P (m, 3)`` with exact clearance everywhere.
+    """:func:`_path_segments` of one path ``P (m, 3)`` with exact clearance and every angle measured.
 
     Returns ``(seg_len, clear, clear_t, climb, turn, pen, pen_t)``: shapes (m - 1,) but
     ``turn`` (m - 2,) and ``pen``, ``pen_t`` (m - 1, k); m, rad, and segment parameters in [0, 1].
+    ``climb`` and ``turn`` hold every segment's and vertex's angle (limits of 0 given to the
+    kernel, which works out an angle only past its limit), for the report's extremes.
     """
     nseg = P.shape[0] - 1
     k = w.threat_radius.shape[0]
@@ -1230,8 +1237,7 @@ def _exact_segments(w: KernelWorld, P: np.ndarray) -> tuple[np.ndarray, ...]:
     pen_t = np.empty((nseg, k))
     # as Python until this process has spent SWITCH_SECONDS on it: a flight's verdict then needs no
     # numba (importing it and loading the kernel take longer than the walk), a batch compiles it once
-    call(_exact_kernel, P, w.elevation, w.block_max, w.x_min, w.y_min, w.cell_size, w.limits.max_climb,
-         w.limits.max_turn, w.threat_center, w.threat_radius, w.threat_cylinder, seg_len, clear, clear_t, climb, turn,
+    call(_exact_kernel, P, w.elevation, w.block_max, w.x_min, w.y_min, w.cell_size, 0.0, 0.0, w.threat_center, w.threat_radius, w.threat_cylinder, seg_len, clear, clear_t, climb, turn,
          pen, pen_t, python_seconds=nseg * (PYTHON_SECONDS_PER_SEGMENT + k * PYTHON_SECONDS_PER_THREAT))
     return seg_len, clear, clear_t, climb, turn, pen, pen_t
 
@@ -1455,7 +1461,14 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
             Violation("zone", float(zlen[i, j]), "m", i, _pos(p),
                       f"segment {i} enters zone {scenario.zones[j].describe()} for {_by(zlen[i, j])} m at {_fmt(p)}")
         )
-    return _report(out, w, P, clear, clear_t, pen, length, zlen)
+    extremes: dict = {}
+    if climb.size:
+        i = int(np.argmax(climb))
+        extremes.update(max_climb_deg=math.degrees(climb[i]), max_climb_index=i, max_climb_position=_pos(at(i, 0.5)))
+    if turn.size:
+        i = int(np.argmax(turn))
+        extremes.update(max_turn_deg=math.degrees(turn[i]), max_turn_index=i + 1, max_turn_position=_pos(P[i + 1]))
+    return _report(out, w, P, clear, clear_t, pen, length, zlen, **extremes)
 
 
 def assert_feasible(scenario, path) -> CheckReport:
@@ -1555,12 +1568,16 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
     zlen, zt = _exact_zones(w, P)
     k = pen.shape[1]
 
-    def when(i: float) -> str:
+    def time_at(i: float) -> float | None:
+        """The time at fractional sample ``i``, s (None without times)."""
         if t is None:
-            return f"sample {i:.0f}"
+            return None
         lo = int(min(max(math.floor(i), 0), len(t) - 1))
         hi = min(lo + 1, len(t) - 1)
-        return f"t = {t[lo] + (i - lo) * (t[hi] - t[lo]):.1f} s"
+        return float(t[lo] + (i - lo) * (t[hi] - t[lo]))
+
+    def when(i: float) -> str:
+        return f"sample {i:.0f}" if t is None else f"t = {time_at(i):.1f} s"
 
     def at(i, s):
         return P[i] + s * (P[i + 1] - P[i])
@@ -1579,32 +1596,35 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
         terrain = "outside the map" if math.isnan(ground) else f"{ground:.1f} m"
         out.append(Violation("clearance", float(deficit[i]), "m", i, _pos(p),
                              f"at {when(i + clear_t[i])} the track is {_height_words(clear[i])} the terrain ({terrain}) "
-                             f"at {_fmt(p)}, {_by(deficit[i])} m below the {lim.min_clearance:g} m clearance floor"))
+                             f"at {_fmt(p)}, {_by(deficit[i])} m below the {lim.min_clearance:g} m clearance floor",
+                             time_at(i + clear_t[i])))
     for j in range(k):
         for a, b in _runs(pen[:, j] > TOLERANCE):
             i = a + int(np.argmax(pen[a:b + 1, j]))
             p = at(i, pen_t[i, j])
             out.append(Violation("threat", float(pen[i, j]), "m", i, _pos(p),
                                  f"at {when(i + pen_t[i, j])} the track enters threat {j} "
-                                 f"({scenario.threats[j].describe()}) {_by(pen[i, j])} m deep at {_fmt(p)}"))
+                                 f"({scenario.threats[j].describe()}) {_by(pen[i, j])} m deep at {_fmt(p)}",
+                                 time_at(i + pen_t[i, j])))
     for j in range(zlen.shape[1]):
         for a, b in _runs(zlen[:, j] > TOLERANCE):
             inside = float(zlen[a:b + 1, j].sum())
             p = at(a, zt[a, j])
             out.append(Violation("zone", inside, "m", a, _pos(p),
                                  f"at {when(a + zt[a, j])} the track enters zone {scenario.zones[j].describe()} "
-                                 f"for {_by(inside)} m at {_fmt(p)}"))
+                                 f"for {_by(inside)} m at {_fmt(p)}", time_at(a + zt[a, j])))
     over = P[:, 2] - lim.ceiling
     for a, b in _runs(over > TOLERANCE):
         i = a + int(np.argmax(over[a:b + 1]))
         out.append(Violation("ceiling", float(over[i]), "m", int(i), _pos(P[i]),
                              f"at {when(i)} the track is at {_fmt(P[i])}, {_by(over[i])} m above the "
-                             f"{lim.ceiling:g} m ceiling"))
+                             f"{lim.ceiling:g} m ceiling", time_at(i)))
     outside = _outside_map(scenario, P)
     for a, b in _runs(outside > TOLERANCE):
         i = a + int(np.argmax(outside[a:b + 1]))
         out.append(Violation("map", float(outside[i]), "m", int(i), _pos(P[i]),
-                             f"at {when(i)} the track is at {_fmt(P[i])}, {_by(outside[i])} m outside the map"))
+                             f"at {when(i)} the track is at {_fmt(P[i])}, {_by(outside[i])} m outside the map",
+                             time_at(i)))
 
     window = max(lim.min_segment, 1.0)
     s = np.concatenate([[0.0], np.cumsum(seg_len)])
@@ -1630,7 +1650,7 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
         out.append(Violation("max_climb", math.degrees(excess[worst]), "deg", i0, _pos(mid),
                              f"from {when(i0)} to {when(i1)} the track has a {word} of {math.degrees(climb[worst]):.1f} deg "
                              f"over {window:g} m at {_fmt(mid)}, {_by(math.degrees(excess[worst]))} deg over the "
-                             f"{math.degrees(lim.max_climb):g} deg limit"))
+                             f"{math.degrees(lim.max_climb):g} deg limit", time_at(i0)))
     # turn: the chord over [i, j(i)] against the chord over [j(i), j(j(i))]
     has_next = valid.copy()
     has_next[valid] = j[j[valid]] < len(s) if valid.any() else False
@@ -1655,5 +1675,5 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
             out.append(Violation("max_turn", math.degrees(excess[worst]), "deg", v, _pos(P[v]),
                                  f"at {when(v)} the track turns {math.degrees(turn[worst]):.1f} deg within {2 * window:g} m "
                                  f"at {_fmt(P[v])}, {_by(math.degrees(excess[worst]))} deg over the "
-                                 f"{math.degrees(lim.max_turn):g} deg limit"))
+                                 f"{math.degrees(lim.max_turn):g} deg limit", time_at(v)))
     return _report(out, w, P, clear, clear_t, pen, length, zlen, **extremes)

@@ -80,10 +80,9 @@ def test_the_steepest_window_and_largest_turn_are_reported_within_the_limits_and
                                  ("max_turn", 40.0, steep.max_turn_deg, steep.max_turn_position)):
         v = next(v for v in steep.violations if v.constraint == kind)
         assert math.isclose(deg, limit + v.amount, rel_tol=1e-12) and at == v.position
-    # a polyline's kernel measures only angles beyond the limits: check() leaves them unmeasured
+    # check() measures the polyline's own segments and vertices, not windows
     plain = check(sc, path)
-    assert math.isnan(plain.max_climb_deg) and plain.max_climb_position is None and plain.max_climb_index is None
-    assert math.isnan(plain.max_turn_deg) and plain.max_turn_position is None and plain.max_turn_index is None
+    assert plain.max_climb_index is not None and plain.max_turn_index is not None
     # a track shorter than one window has no window to measure
     short = check_track(sc, densify([(100, 100, 50), (110, 100, 50)]))
     assert math.isnan(short.max_climb_deg) and math.isnan(short.max_turn_deg)
@@ -112,3 +111,34 @@ def test_bad_track_shapes_raise():
         except ValueError:
             continue
         raise AssertionError(f"no error for {bad!r}")
+
+
+def test_each_violation_of_a_track_has_the_time_its_message_gives():
+    import re
+
+    sc = make_world(ceiling=200.0)
+    track = np.array([[100.0, 500.0, 50.0], [300.0, 500.0, 250.0], [500.0, 500.0, 5.0], [700.0, 500.0, 50.0]])
+    r = check_track(sc, track, [0.0, 20.0, 45.0, 70.0])
+    assert {v.constraint for v in r.violations} >= {"ceiling", "clearance"}
+    for v in r.violations:
+        said = re.search(r"t = ([0-9.]+) s", v.message)
+        assert v.time is not None and said and f"{v.time:.1f}" == said.group(1)
+        assert v.to_dict()["time"] == v.time
+    # without times, and for a planned path, there is none
+    assert all(v.time is None for v in check_track(sc, track).violations)
+    assert all(v.time is None for v in check(sc, track).violations)
+
+
+def test_check_gives_the_steepest_climb_and_the_sharpest_turn_of_a_path_within_its_limits():
+    sc = make_world(ceiling=400.0)
+    # 30 deg up, then level after a 45 deg turn
+    rise = 200.0 * math.tan(math.radians(30.0))
+    path = [[100.0, 500.0, 50.0], [300.0, 500.0, 50.0 + rise],
+            [300.0 + 200.0 / math.sqrt(2), 500.0 + 200.0 / math.sqrt(2), 50.0 + rise]]
+    r = check(sc, path)
+    assert r.feasible
+    assert math.isclose(r.max_climb_deg, 30.0) and r.max_climb_index == 0
+    assert r.max_climb_position == (200.0, 500.0, 50.0 + rise / 2)
+    assert math.isclose(r.max_turn_deg, 45.0) and r.max_turn_index == 1 and r.max_turn_position == tuple(path[1])
+    one = check(sc, path[:2])  # no vertex between two segments: no turn to give
+    assert math.isclose(one.max_climb_deg, 30.0) and math.isnan(one.max_turn_deg)

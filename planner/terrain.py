@@ -102,6 +102,12 @@ class Terrain:
     crs: str | None = None
     resampled_from: str | None = None
 
+    def __repr__(self) -> str:
+        # not the grid itself: a scenario in a failing test's output is a line, not a screen of heights
+        crs = f", crs={self.crs!r}" if self.crs else ""
+        return (f"Terrain(source={self.source!r}, shape={self.elevation.shape}, cell_size={self.cell_size!r}, "
+                f"origin={self.origin!r}{crs})")
+
     def __post_init__(self) -> None:
         z = np.ascontiguousarray(self.elevation, dtype=np.float64)
         if z.ndim != 2 or z.shape[0] < 2 or z.shape[1] < 2:

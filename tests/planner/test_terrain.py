@@ -445,3 +445,8 @@ def test_an_elevation_beyond_any_terrain_on_earth_is_an_input_error():
 
     with pytest.raises(InputError, match="within"):
         Terrain(np.full((4, 4), -9.5e153), (0.0, 0.0), 10.0, "dem.npy")
+
+
+def test_a_terrain_reads_as_one_line_not_its_grid():
+    t = Terrain(np.zeros((300, 400)), (5.0, 6.0), 10.0, "dem.npy", crs="EPSG:32616")
+    assert repr(t) == "Terrain(source='dem.npy', shape=(300, 400), cell_size=10.0, origin=(5.0, 6.0), crs='EPSG:32616')"

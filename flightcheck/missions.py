@@ -771,6 +771,16 @@ def read_waypoints(path: str | os.PathLike, frame, terrain) -> Mission:
 GEOJSON_ALTITUDE_REFS = ("amsl", "relative", "terrain")
 
 
+def _swapped_hint(lat: float, lon: float, frame, terrain) -> str:
+    """``"; longitude and latitude swapped? …"`` when the point with the two swapped is on the DEM, else ""."""
+    if not (abs(lon) <= 90.0 and abs(lat) <= 180.0):
+        return ""
+    x, y = frame.to_xy(lon, lat)
+    if math.isfinite(float(x)) and math.isfinite(float(y)) and math.isfinite(terrain.height_at(float(x), float(y))):
+        return "; swapped, it is on the DEM: GeoJSON gives [longitude, latitude, altitude]"
+    return ""
+
+
 def read_geojson_path(path: str | os.PathLike, frame, terrain=None) -> Mission:
     """Read a path from GeoJSON: a LineString, or a Feature or FeatureCollection with one LineString.
 
@@ -797,7 +807,12 @@ def read_geojson_path(path: str | os.PathLike, frame, terrain=None) -> Mission:
                  if isinstance(f, dict) and isinstance(f.get("geometry"), dict)
                  and f["geometry"].get("type") == "LineString"]
         if len(lines) != 1:
-            raise InputError(f"{src}: the FeatureCollection has {len(lines)} LineString features; expected exactly 1")
+            polygons = sum(1 for f in feats if isinstance(f, dict) and isinstance(f.get("geometry"), dict)
+                           and f["geometry"].get("type") in ("Polygon", "MultiPolygon"))
+            hint = (f"; its {polygons} polygon feature(s) read as no-fly zones in the scenario ([[zones]] file = "
+                    f"\"{path.name}\")") if polygons and not lines else ""
+            raise InputError(f"{src}: the FeatureCollection has {len(lines)} LineString features; expected exactly 1"
+                             f"{hint}")
         k, feature = lines[0]
         geometry, props, where = feature["geometry"], feature.get("properties") or {}, f"features[{k}].geometry"
     elif kind == "Feature":
@@ -842,7 +857,7 @@ def read_geojson_path(path: str | os.PathLike, frame, terrain=None) -> Mission:
             ground = terrain.height_at(x, y)
             if not math.isfinite(ground):
                 raise InputError(f"{src}: {key} ({lat:.7f}, {lon:.7f}) is outside the DEM "
-                                 f"({_describe_extent(terrain)})")
+                                 f"({_describe_extent(terrain)}){_swapped_hint(lat, lon, frame, terrain)}")
         z = alt if ref == "amsl" else (home_alt + alt if ref == "relative" else ground + alt)
         if pts and math.dist(pts[-1], (x, y, z)) < _SAME_POINT:
             continue

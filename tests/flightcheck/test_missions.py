@@ -520,7 +520,13 @@ def test_geojson_forms_and_errors(tmp_path):
         ({"type": "LineString", "coordinates": [[8.2, 46.5], [8.21, 46.5]]}, r"coordinates\[0\] must be "
                                                                              r"\[longitude, latitude, altitude\]"),
         ({"type": "Polygon", "coordinates": []}, 'has type "Polygon"; expected a LineString'),
-        ({"type": "FeatureCollection", "features": []}, "has 0 LineString features; expected exactly 1"),
+        ({"type": "FeatureCollection", "features": []}, "has 0 LineString features; expected exactly 1$"),
+        ({"type": "FeatureCollection", "features": [{"type": "Feature", "properties": {}, "geometry": {
+            "type": "Polygon", "coordinates": [[[8.2, 46.5], [8.21, 46.5], [8.21, 46.51], [8.2, 46.5]]]}}]},
+         r"has 0 LineString features; expected exactly 1; its 1 polygon feature\(s\) read as no-fly zones in the "
+         r"scenario \(\[\[zones\]\] file = \"bad.geojson\"\)"),
+        ({"type": "LineString", "coordinates": [[lat, lon, alt] for lon, lat, alt in coords]},
+         r"coordinates\[0\] .* is outside the DEM .*; swapped, it is on the DEM: GeoJSON gives \[longitude, latitude"),
         ({"type": "Feature", "properties": {"altitude_ref": "ellipsoid"}, "geometry": line}, "altitude_ref is "
                                                                                              '"ellipsoid"'),
         ({"type": "Feature", "properties": {"altitude_ref": "relative"}, "geometry": line}, "home_altitude"),

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -92,6 +92,10 @@ class Terrain:
         cells in ``crs``: one sentence saying from what and to what (``"EPSG:4326 3-arcsec
         SRTM, resampled bilinearly to 75.0 m cells in EPSG:32616"``). Every check is exact
         with respect to this grid, not to the source raster. None when the grid is the file's.
+    filled : int
+        How many elements of the source were voids (NaN or nodata) and hold ``fill_height``.
+    fill_height : float or None
+        The height they hold, m (``[terrain].fill_nodata``); None when none was filled.
     """
 
     elevation: np.ndarray
@@ -101,6 +105,8 @@ class Terrain:
     peaks: tuple[Peak, ...] = field(default=(), repr=False)
     crs: str | None = None
     resampled_from: str | None = None
+    filled: int = 0
+    fill_height: float | None = None
 
     def __repr__(self) -> str:
         # not the grid itself: a scenario in a failing test's output is a line, not a screen of heights
@@ -187,11 +193,14 @@ class Terrain:
         ``"exact w.r.t. the terrain grid (10 m cells)"``, or for a resampled DEM ``"exact
         w.r.t. the resampled grid (75 m cells), not the source raster: <resampled_from>; …"``.
         """
+        filled = (f"; {self.filled} void element(s) of the DEM hold the fill height {self.fill_height:g} m "
+                  f"([terrain].fill_nodata), and clearances over them are measured against that height"
+                  if self.filled else "")
         if self.resampled_from:
             return (f"exact w.r.t. the resampled grid ({self.cell_size:g} m cells), not the source raster: "
                     f"{self.resampled_from}; the DEM's own height error is not in the margins (allow for it in "
-                    f"[limits].min_clearance)")
-        return f"exact w.r.t. the terrain grid ({self.cell_size:g} m cells)"
+                    f"[limits].min_clearance){filled}")
+        return f"exact w.r.t. the terrain grid ({self.cell_size:g} m cells){filled}"
 
 
 def peaks_terrain(
@@ -319,8 +328,9 @@ def load_dem(path: str | os.PathLike | list, cell_size: float | None = None, ori
         z *= _HEIGHT_UNITS[height_unit]
     if cell_size is None:
         raise InputError(f"{name}: [terrain].cell_size is required for a DEM without georeferencing")
-    _fill(z, fill_nodata, name)
-    return Terrain(z, tuple(origin) if origin is not None else (0.0, 0.0), float(cell_size), name)
+    filled = _fill(z, fill_nodata, name)
+    return Terrain(z, tuple(origin) if origin is not None else (0.0, 0.0), float(cell_size), name, filled=filled,
+                   fill_height=fill_nodata if filled else None)
 
 
 #: Heights DEM tools write for a void (SRTM and int16 rasters: -32768 and -32767; many GIS: -9999): far
@@ -339,13 +349,15 @@ def _refuse_unmarked_voids(z: np.ndarray, name: str) -> None:
                              f"[terrain].fill_nodata if the voids should be filled")
 
 
-def _fill(z: np.ndarray, fill_nodata: float | None, name: str) -> None:
-    """Put ``fill_nodata`` in place of the NaN elements of ``z`` (in place), or refuse them with their count."""
+def _fill(z: np.ndarray, fill_nodata: float | None, name: str) -> int:
+    """Put ``fill_nodata`` in place of the NaN elements of ``z`` (in place) and count them, or refuse them."""
     bad = ~np.isfinite(z)
-    if bad.any():
+    n = int(bad.sum())
+    if n:
         if fill_nodata is None:
-            raise InputError(f"{name}: {int(bad.sum())} NaN or nodata element(s); set [terrain].fill_nodata or fix the DEM")
+            raise InputError(f"{name}: {n} NaN or nodata element(s); set [terrain].fill_nodata or fix the DEM")
         z[bad] = fill_nodata
+    return n
 
 
 # --------------------------------------------------------------------------- rasters with a CRS
@@ -396,7 +408,7 @@ def _tiff_declares_crs(path: Path) -> bool:
 
 
 #: Version of the resampled grids kept by :func:`_load_georeferenced`: raise it when the reading or the
-#: resampling changes (2: unmarked void marks are refused).
+#: resampling changes (2: unmarked void marks are refused; the count of filled voids is kept).
 RESAMPLED_CACHE_VERSION = 2
 
 
@@ -439,8 +451,10 @@ def _load_georeferenced(paths: list[Path], cell_size, origin, fill_nodata, frame
     if cached is not None and cached.is_file():
         try:
             with np.load(cached, allow_pickle=False) as d:
+                filled = int(d["filled"])
                 return Terrain(d["elevation"], tuple(d["origin"]), float(d["cell_size"]), str(d["source"]),
-                               crs=str(d["crs"]), resampled_from=str(d["resampled_from"]) or None)
+                               crs=str(d["crs"]), resampled_from=str(d["resampled_from"]) or None, filled=filled,
+                               fill_height=float(d["fill_height"]) if filled else None)
         except Exception:  # a torn or foreign file: resample again and replace it
             pass
     terrain = _resample_georeferenced(paths, cell_size, fill_nodata, frame, height_unit)
@@ -451,7 +465,8 @@ def _load_georeferenced(paths: list[Path], cell_size, origin, fill_nodata, frame
 
         buf = io.BytesIO()
         np.savez(buf, elevation=terrain.elevation, origin=np.array(terrain.origin), cell_size=terrain.cell_size,
-                 source=terrain.source, crs=terrain.crs or "", resampled_from=terrain.resampled_from or "")
+                 source=terrain.source, crs=terrain.crs or "", resampled_from=terrain.resampled_from or "",
+                 filled=terrain.filled, fill_height=terrain.fill_height if terrain.filled else 0.0)
         try:
             atomic_write_bytes(cached, buf.getvalue())
         except OSError:  # a read-only home: no cache, the same result
@@ -484,11 +499,12 @@ def _resample_georeferenced(paths: list[Path], cell_size, fill_nodata, frame, he
     z = np.where(np.abs(z) > 1e30, np.nan, z)  # float32 rasters often mark voids -3.4e38 and say nothing
     _refuse_unmarked_voids(z, name)
     z *= factor
-    _fill(z, fill_nodata, name)
+    filled = _fill(z, fill_nodata, name)
     kind = "SRTM" if all(p.suffix.lower() == ".hgt" for p in paths) else "GeoTIFF"
     if len(paths) > 1:
         kind = f"mosaic of {len(paths)} {kind} tiles"
-    return _to_frame(z, transform, crs, frame, cell_size, name, kind, unit if factor != 1.0 else None)
+    terrain = _to_frame(z, transform, crs, frame, cell_size, name, kind, unit if factor != 1.0 else None)
+    return replace(terrain, filled=filled, fill_height=fill_nodata) if filled else terrain
 
 
 def _read_rasters(datasets, paths, name, height_unit=None):

@@ -501,3 +501,21 @@ def test_nodata_is_found_in_the_files_own_unit_before_heights_in_feet_are_conver
         load_dem(path, cell_size=None if crs else 30.0, height_unit="ft")
     filled = load_dem(path, cell_size=None if crs else 30.0, height_unit="ft", fill_nodata=0.0)
     assert np.nanmin(filled.elevation) >= 0.0
+
+
+def test_filled_voids_are_counted_and_said_in_the_grid_statement(tmp_path):
+    z = relief(*np.mgrid[0:40, 0:50][::-1]).astype(np.float32)
+    z[10:12, 20:25] = -32768.0
+    path = write_tif(tmp_path / "voids.tif", z, "EPSG:32616", from_origin(730_000.0, 4_070_000.0, 30.0, 30.0),
+                     nodata=-32768.0)
+    for _ in range(2):  # resampled or not, and read back from the cache the second time
+        ter = load_dem(path, fill_nodata=900.0)
+        assert ter.filled == 10 and ter.fill_height == 900.0
+        assert ("10 void element(s) of the DEM hold the fill height 900 m ([terrain].fill_nodata), and clearances "
+                "over them are measured against that height") in ter.grid_statement()
+    npy = tmp_path / "voids.npy"
+    np.save(npy, np.where(z == -32768.0, np.nan, z))
+    assert load_dem(npy, cell_size=30.0, fill_nodata=700.0).filled == 10
+    whole = write_tif(tmp_path / "whole.tif", relief(*np.mgrid[0:40, 0:50][::-1]), "EPSG:32616",
+                      from_origin(730_000.0, 4_070_000.0, 30.0, 30.0))
+    assert load_dem(whole, fill_nodata=900.0).filled == 0 and "void" not in load_dem(whole).grid_statement()

@@ -1511,6 +1511,13 @@ __all__ = [
 # --------------------------------------------------------------------------- dense tracks
 
 
+def _middle_argmax(x: np.ndarray) -> int:
+    """The index of the largest element; of several equal ones, the middle one (a sharp reversal ties the
+    windows on either side of it, and the first of them lies before the turn)."""
+    ties = np.flatnonzero(x == x.max())
+    return int(ties[(len(ties) - 1) // 2])
+
+
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """``[(first, last), …]`` of each run of True in a 1-D mask."""
     idx = np.flatnonzero(mask)
@@ -1665,12 +1672,12 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
         meaningful = (h1 >= 0.1 * np.linalg.norm(c1, axis=1)) & (h2 >= 0.1 * np.linalg.norm(c2, axis=1)) & (h1 > 0) & (h2 > 0)
         turn = np.abs(np.arctan2(c1[:, 0] * c2[:, 1] - c1[:, 1] * c2[:, 0], c1[:, 0] * c2[:, 0] + c1[:, 1] * c2[:, 1]))
         if meaningful.any():
-            top = int(np.argmax(np.where(meaningful, turn, -np.inf)))
+            top = _middle_argmax(np.where(meaningful, turn, -np.inf))
             v = int(mid_idx[top])
             extremes.update(max_turn_deg=math.degrees(turn[top]), max_turn_index=v, max_turn_position=_pos(P[v]))
         excess = np.where(meaningful, turn - lim.max_turn, -np.inf)
         for a, b in _runs(excess > TOLERANCE):
-            worst = a + int(np.argmax(excess[a:b + 1]))
+            worst = a + _middle_argmax(excess[a:b + 1])
             v = int(mid_idx[worst])
             out.append(Violation("max_turn", math.degrees(excess[worst]), "deg", v, _pos(P[v]),
                                  f"at {when(v)} the track turns {math.degrees(turn[worst]):.1f} deg within {2 * window:g} m "

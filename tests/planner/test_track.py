@@ -142,3 +142,13 @@ def test_check_gives_the_steepest_climb_and_the_sharpest_turn_of_a_path_within_i
     assert math.isclose(r.max_turn_deg, 45.0) and r.max_turn_index == 1 and r.max_turn_position == tuple(path[1])
     one = check(sc, path[:2])  # no vertex between two segments: no turn to give
     assert math.isclose(one.max_climb_deg, 30.0) and math.isnan(one.max_turn_deg)
+
+
+def test_a_reversal_of_a_track_is_placed_where_it_turns_not_a_window_before():
+    sc = make_world(min_segment=20.0)
+    x = np.concatenate([np.arange(100.0, 601.0, 2.0), np.arange(598.0, 299.0, -2.0)])  # east to 600, then back
+    track = np.column_stack([x, np.full_like(x, 500.0), np.full_like(x, 50.0)])
+    r = check_track(sc, track, np.arange(len(x)) * 0.2)
+    (v,) = [v for v in r.violations if v.constraint == "max_turn"]
+    # the windows either side of the turning point all measure 180 deg: the middle of them is the turn itself
+    assert v.position == (600.0, 500.0, 50.0) and r.max_turn_position == (600.0, 500.0, 50.0)

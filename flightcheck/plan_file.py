@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.constraints import format_point
 from planner.errors import InputError
 from planner.files import atomic_write_json, json_safe, parse_json, read_text
 from planner.scenario import MAX_MAGNITUDE
@@ -61,10 +62,6 @@ def read_plan(path: str | os.PathLike, scenario=None, tol: float = 1e-6) -> np.n
         for name, i, want in (("start", 0, scenario.start), ("goal", len(W) - 1, scenario.goal)):
             off = float(np.linalg.norm(W[i] - want))
             if off > tol:
-                raise InputError(f"{path}: key 'waypoints'[{i}] {_fmt(W[i])} does not match the scenario's {name} "
-                                 f"{_fmt(want)} ({off:.3g} m apart)")
+                raise InputError(f"{path}: key 'waypoints'[{i}] {format_point(W[i])} does not match the scenario's {name} "
+                                 f"{format_point(want)} ({off:.3g} m apart)")
     return W
-
-
-def _fmt(p) -> str:
-    return f"({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f})"

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flightcheck.flight import GOAL_TOLERANCE, Flight, FlightEnd
-from planner.constraints import CheckReport, Violation, check, check_track
+from planner.constraints import CheckReport, Violation, check, check_track, format_amount, format_point
 
 
 @dataclass(frozen=True)
@@ -201,7 +201,7 @@ def _verify_flight(scenario, flight: Flight, limits) -> Verdict:
     violations = list(report.violations)
     if flight.end in (FlightEnd.CRASH, FlightEnd.DIVERGED):
         violations.insert(0, Violation("crash" if flight.end is FlightEnd.CRASH else "diverged", 0.0, "m",
-                                       len(flight.t) - 1, _at(flight.p, -1), flight.message))
+                                       len(flight.t) - 1, _at(flight.p, -1), flight.message, float(flight.t[-1])))
     # what the aircraft was asked beyond its envelope comes before the missed goal it explains
     envelope = envelope_check(flight, env)
     violations += envelope.violations
@@ -211,7 +211,7 @@ def _verify_flight(scenario, flight: Flight, limits) -> Verdict:
     if not reached:
         violations.append(Violation("goal", goal_distance, "m", len(flight.t) - 1, _at(flight.p, -1),
                                     f"the goal was not reached: {flight.end.value}, {goal_distance:.1f} m from it "
-                                    f"at t = {flight.t[-1]:.1f} s"))
+                                    f"at t = {flight.t[-1]:.1f} s", float(flight.t[-1])))
     xte = cross_track_error(flight.p, flight.reference) if len(flight.t) > 1 else np.zeros(1)
     metrics = {
         **_track_metrics(report),
@@ -242,15 +242,6 @@ _LOG_ARRAYS = ("p", "v", "attitude", "agl", "terrain", "motors", "reference", "t
 
 def _at(p: np.ndarray, i: int) -> tuple[float, float, float]:
     return (float(p[i, 0]), float(p[i, 1]), float(p[i, 2]))
-
-
-def _small(amount: float) -> str:
-    """An excess to one decimal, or to two significant digits when that would print 0.0."""
-    return f"{amount:.1f}" if amount >= 0.05 else f"{amount:.2g}"
-
-
-def _fmt(p) -> str:
-    return f"({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f})"
 
 
 @dataclass(frozen=True, eq=False)
@@ -305,24 +296,25 @@ def envelope_check(flight: Flight, env) -> EnvelopeCheck:
     i = int(np.argmax(speed))
     if speed[i] > env.max_speed:
         out.append(Violation("speed", float(speed[i] - env.max_speed), "m/s", i, _at(p, i),
-                             f"flew at {speed[i]:.1f} m/s at t = {t[i]:.1f} s at {_fmt(p[i])}, "
-                             f"{_small(speed[i] - env.max_speed)} m/s above the envelope's {env.max_speed:g} m/s"
-                             f"{_spells(speed > env.max_speed, t, speed, 'm/s')}"))
+                             f"flew at {speed[i]:.1f} m/s at t = {t[i]:.1f} s at {format_point(p[i])}, "
+                             f"{format_amount(speed[i] - env.max_speed)} m/s above the envelope's {env.max_speed:g} m/s"
+                             f"{_spells(speed > env.max_speed, t, speed, 'm/s')}", float(t[i])))
     i = int(np.argmax(tilt))
     if tilt[i] > env.max_tilt:
         over = math.degrees(tilt[i] - env.max_tilt)
         out.append(Violation("tilt", over, "deg", i, _at(p, i),
-                             f"tilted {math.degrees(tilt[i]):.1f} deg at t = {t[i]:.1f} s at {_fmt(p[i])}, "
-                             f"{_small(over)} deg beyond the envelope's {math.degrees(env.max_tilt):g} deg"
-                             f"{_spells(tilt > env.max_tilt, t, np.degrees(tilt), 'deg')}"))
+                             f"tilted {math.degrees(tilt[i]):.1f} deg at t = {t[i]:.1f} s at {format_point(p[i])}, "
+                             f"{format_amount(over)} deg beyond the envelope's {math.degrees(env.max_tilt):g} deg"
+                             f"{_spells(tilt > env.max_tilt, t, np.degrees(tilt), 'deg')}", float(t[i])))
     if longest > env.max_saturation_s:
         out.append(Violation("saturation", longest - env.max_saturation_s, "s", start, _at(p, start),
                              f"a motor stayed at full throttle for {longest:.1f} s from t = {t[start]:.1f} s at "
-                             f"{_fmt(p[start])}, longer than the {env.max_saturation_s:g} s allowed"))
+                             f"{format_point(p[start])}, longer than the {env.max_saturation_s:g} s allowed",
+                             float(t[start])))
     if needed > env.battery_wh:
         out.append(Violation("energy", needed - env.battery_wh, "Wh", len(t) - 1, _at(p, -1),
                              f"needs {needed:.1f} Wh of {env.battery_wh:g} Wh usable with a "
-                             f"{100 * env.battery_reserve:g} % reserve ({flight.energy_wh:.1f} Wh flown)"))
+                             f"{100 * env.battery_reserve:g} % reserve ({flight.energy_wh:.1f} Wh flown)", float(t[-1])))
     return EnvelopeCheck(speed, tilt, float(dt[saturated].sum()), longest, start, needed, tuple(out))
 
 
@@ -364,7 +356,7 @@ def flight_limits_table(scenario, flight: Flight, report: CheckReport, envelope:
     t, p = flight.t, flight.p
 
     def when(i: int) -> str:
-        return f"t = {t[i]:.1f} s at {_fmt(p[i])}" if 0 <= i < len(t) else ""
+        return f"t = {t[i]:.1f} s at {format_point(p[i])}" if 0 <= i < len(t) else ""
 
     def worst_violation(kind: str):
         found = [v for v in report.violations if v.constraint == kind]
@@ -374,7 +366,7 @@ def flight_limits_table(scenario, flight: Flight, report: CheckReport, envelope:
         return _at(p, i) if 0 <= i < len(t) else None
 
     rows = [Limit("clearance", lim.min_clearance, report.min_clearance, report.min_clearance - lim.min_clearance, "m",
-                  f"at {_fmt(report.min_clearance_position)}", report.min_clearance_position)]
+                  f"at {format_point(report.min_clearance_position)}", report.min_clearance_position)]
     for k, th in enumerate(scenario.threats):
         # the margin exactly along the track, as the metrics give it; the closest sample says when
         i = int(np.argmin(_threat_distance(th, p)))
@@ -400,8 +392,8 @@ def flight_limits_table(scenario, flight: Flight, report: CheckReport, envelope:
             rows.append(Limit(kind, limit, limit + v.amount, -v.amount, "deg", v.message, v.position))
         elif math.isfinite(reached):
             # a climb is measured over a window (from its first sample, placed at its middle); a turn at a sample
-            said = (f"window from t = {t[index]:.1f} s, centred at {_fmt(where)}" if kind == "max_climb"
-                    else f"t = {t[index]:.1f} s at {_fmt(where)}")
+            said = (f"window from t = {t[index]:.1f} s, centred at {format_point(where)}" if kind == "max_climb"
+                    else f"t = {t[index]:.1f} s at {format_point(where)}")
             rows.append(Limit(kind, limit, reached, limit - reached, "deg", said, where))
         else:
             rows.append(Limit(kind, limit, None, None, "deg",

@@ -1134,8 +1134,9 @@ class CheckReport:
         return "\n".join(lines)
 
 
-def _by(amount: float) -> str:
-    """A breach's amount for a message: one decimal, or two significant figures where that would read 0.0."""
+def format_amount(amount: float) -> str:
+    """A breach's amount for a message: one decimal, or two significant figures where that would read 0.0
+    (``"12.3"``, ``"0.004"``); the one format of every violation's amount."""
     return f"{amount:.1f}" if abs(amount) >= 0.05 else f"{amount:.2g}"
 
 
@@ -1154,7 +1155,8 @@ def _height_words(clearance: float) -> str:
     return f"{clearance:.1f} m above" if clearance >= 0 else f"{-clearance:.1f} m below"
 
 
-def _fmt(p) -> str:
+def format_point(p) -> str:
+    """A position for a message, ``"(640.2, 410.7, 68.7)"``, m: the one format of every violation's position."""
     return f"({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f})"
 
 
@@ -1169,19 +1171,19 @@ def _point_problems(scenario, point, name: str) -> list[tuple[str, str]]:
     ground = scenario.terrain.height_at(pt[0], pt[1])
     if math.isnan(ground):
         x0, x1, y0, y1 = scenario.terrain.extent
-        return [(f"{name} {_fmt(pt)} is outside the map", f"[terrain] covers x in [{x0:g}, {x1:g}], y in [{y0:g}, {y1:g}] m")]
+        return [(f"{name} {format_point(pt)} is outside the map", f"[terrain] covers x in [{x0:g}, {x1:g}], y in [{y0:g}, {y1:g}] m")]
     out = []
     if pt[2] - ground < lim.min_clearance - TOLERANCE:
-        out.append((f"{name} {_fmt(pt)} is {_height_words(pt[2] - ground)} the terrain, below the "
+        out.append((f"{name} {format_point(pt)} is {_height_words(pt[2] - ground)} the terrain, below the "
                     f"{lim.min_clearance:g} m clearance floor", f"terrain {ground:.1f} m, [limits].min_clearance"))
     if pt[2] > lim.ceiling + TOLERANCE:
-        out.append((f"{name} {_fmt(pt)} is above the {lim.ceiling:g} m ceiling", "[limits].ceiling"))
+        out.append((f"{name} {format_point(pt)} is above the {lim.ceiling:g} m ceiling", "[limits].ceiling"))
     for k, th in enumerate(scenario.threats):
         if th.contains(pt):
-            out.append((f"{name} {_fmt(pt)} is inside threat {k} ({th.describe()})", f"[[threats]][{k}]"))
+            out.append((f"{name} {format_point(pt)} is inside threat {k} ({th.describe()})", f"[[threats]][{k}]"))
     for zone in getattr(scenario, "zones", ()):
         if _zone_contains(zone, pt, ground):
-            out.append((f"{name} {_fmt(pt)} is inside zone {zone.describe()}", "[[zones]]"))
+            out.append((f"{name} {format_point(pt)} is inside zone {zone.describe()}", "[[zones]]"))
     return out
 
 
@@ -1398,7 +1400,7 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
         out.append(
             Violation("min_segment", float(lim.min_segment - seg_len[i]), "m", int(i), _pos(mid),
                       f"segment {i} is {seg_len[i]:.1f} m long, {lim.min_segment - seg_len[i]:.1f} m short of "
-                      f"the {lim.min_segment:g} m minimum, at {_fmt(mid)}")
+                      f"the {lim.min_segment:g} m minimum, at {format_point(mid)}")
         )
     length = float(seg_len.sum())
     if length > lim.max_length + TOLERANCE:
@@ -1413,16 +1415,16 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
         terrain = "outside the map" if math.isnan(ground) else f"{ground:.1f} m"
         out.append(
             Violation("clearance", float(deficit[i]), "m", int(i), _pos(p),
-                      f"segment {i} passes {_height_words(clear[i])} the terrain ({terrain}) at {_fmt(p)}, "
-                      f"{_by(deficit[i])} m below the {lim.min_clearance:g} m clearance floor")
+                      f"segment {i} passes {_height_words(clear[i])} the terrain ({terrain}) at {format_point(p)}, "
+                      f"{format_amount(deficit[i])} m below the {lim.min_clearance:g} m clearance floor")
         )
     excess_turn = turn - lim.max_turn
     for i in _worst_first(excess_turn):
         v = int(i) + 1
         out.append(
             Violation("max_turn", math.degrees(excess_turn[i]), "deg", v, _pos(P[v]),
-                      f"turn of {math.degrees(turn[i]):.1f} deg at waypoint {v} {_fmt(P[v])} exceeds the "
-                      f"{math.degrees(lim.max_turn):g} deg limit by {_by(math.degrees(excess_turn[i]))} deg")
+                      f"turn of {math.degrees(turn[i]):.1f} deg at waypoint {v} {format_point(P[v])} exceeds the "
+                      f"{math.degrees(lim.max_turn):g} deg limit by {format_amount(math.degrees(excess_turn[i]))} deg")
         )
     excess_climb = climb - lim.max_climb
     for i in _worst_first(excess_climb):
@@ -1430,20 +1432,20 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
         word = "climb" if P[i + 1, 2] >= P[i, 2] else "descent"
         out.append(
             Violation("max_climb", math.degrees(excess_climb[i]), "deg", int(i), _pos(mid),
-                      f"segment {i} has a {word} of {math.degrees(climb[i]):.1f} deg at {_fmt(mid)}, "
-                      f"{_by(math.degrees(excess_climb[i]))} deg over the {math.degrees(lim.max_climb):g} deg limit")
+                      f"segment {i} has a {word} of {math.degrees(climb[i]):.1f} deg at {format_point(mid)}, "
+                      f"{format_amount(math.degrees(excess_climb[i]))} deg over the {math.degrees(lim.max_climb):g} deg limit")
         )
     for v in np.flatnonzero(P[:, 2] > lim.ceiling + TOLERANCE):
         out.append(
             Violation("ceiling", float(P[v, 2] - lim.ceiling), "m", int(v), _pos(P[v]),
-                      f"vertex {v} {_fmt(P[v])} is {_by(P[v, 2] - lim.ceiling)} m above the {lim.ceiling:g} m ceiling")
+                      f"vertex {v} {format_point(P[v])} is {format_amount(P[v, 2] - lim.ceiling)} m above the {lim.ceiling:g} m ceiling")
         )
     x_min, x_max, y_min, y_max = scenario.terrain.extent
     outside = _outside_map(scenario, P)
     for v in np.flatnonzero(outside > TOLERANCE):
         out.append(
             Violation("map", float(outside[v]), "m", int(v), _pos(P[v]),
-                      f"vertex {v} {_fmt(P[v])} is {_by(outside[v])} m outside the map "
+                      f"vertex {v} {format_point(P[v])} is {format_amount(outside[v])} m outside the map "
                       f"x in [{x_min:g}, {x_max:g}], y in [{y_min:g}, {y_max:g}] m")
         )
     for i, j in zip(*np.nonzero(pen > TOLERANCE)):
@@ -1451,7 +1453,7 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
         th = scenario.threats[j]
         out.append(
             Violation("threat", float(pen[i, j]), "m", int(i), _pos(p),
-                      f"segment {i} enters threat {j} ({th.describe()}) {_by(pen[i, j])} m deep at {_fmt(p)}")
+                      f"segment {i} enters threat {j} ({th.describe()}) {format_amount(pen[i, j])} m deep at {format_point(p)}")
         )
     seg, zone = np.nonzero(zlen > TOLERANCE)
     for n in np.argsort(-zlen[seg, zone], kind="stable"):
@@ -1459,7 +1461,7 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
         p = at(i, zt[i, j])
         out.append(
             Violation("zone", float(zlen[i, j]), "m", i, _pos(p),
-                      f"segment {i} enters zone {scenario.zones[j].describe()} for {_by(zlen[i, j])} m at {_fmt(p)}")
+                      f"segment {i} enters zone {scenario.zones[j].describe()} for {format_amount(zlen[i, j])} m at {format_point(p)}")
         )
     extremes: dict = {}
     if climb.size:
@@ -1603,7 +1605,7 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
         terrain = "outside the map" if math.isnan(ground) else f"{ground:.1f} m"
         out.append(Violation("clearance", float(deficit[i]), "m", i, _pos(p),
                              f"at {when(i + clear_t[i])} the track is {_height_words(clear[i])} the terrain ({terrain}) "
-                             f"at {_fmt(p)}, {_by(deficit[i])} m below the {lim.min_clearance:g} m clearance floor",
+                             f"at {format_point(p)}, {format_amount(deficit[i])} m below the {lim.min_clearance:g} m clearance floor",
                              time_at(i + clear_t[i])))
     for j in range(k):
         for a, b in _runs(pen[:, j] > TOLERANCE):
@@ -1611,7 +1613,7 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
             p = at(i, pen_t[i, j])
             out.append(Violation("threat", float(pen[i, j]), "m", i, _pos(p),
                                  f"at {when(i + pen_t[i, j])} the track enters threat {j} "
-                                 f"({scenario.threats[j].describe()}) {_by(pen[i, j])} m deep at {_fmt(p)}",
+                                 f"({scenario.threats[j].describe()}) {format_amount(pen[i, j])} m deep at {format_point(p)}",
                                  time_at(i + pen_t[i, j])))
     for j in range(zlen.shape[1]):
         for a, b in _runs(zlen[:, j] > TOLERANCE):
@@ -1619,18 +1621,18 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
             p = at(a, zt[a, j])
             out.append(Violation("zone", inside, "m", a, _pos(p),
                                  f"at {when(a + zt[a, j])} the track enters zone {scenario.zones[j].describe()} "
-                                 f"for {_by(inside)} m at {_fmt(p)}", time_at(a + zt[a, j])))
+                                 f"for {format_amount(inside)} m at {format_point(p)}", time_at(a + zt[a, j])))
     over = P[:, 2] - lim.ceiling
     for a, b in _runs(over > TOLERANCE):
         i = a + int(np.argmax(over[a:b + 1]))
         out.append(Violation("ceiling", float(over[i]), "m", int(i), _pos(P[i]),
-                             f"at {when(i)} the track is at {_fmt(P[i])}, {_by(over[i])} m above the "
+                             f"at {when(i)} the track is at {format_point(P[i])}, {format_amount(over[i])} m above the "
                              f"{lim.ceiling:g} m ceiling", time_at(i)))
     outside = _outside_map(scenario, P)
     for a, b in _runs(outside > TOLERANCE):
         i = a + int(np.argmax(outside[a:b + 1]))
         out.append(Violation("map", float(outside[i]), "m", int(i), _pos(P[i]),
-                             f"at {when(i)} the track is at {_fmt(P[i])}, {_by(outside[i])} m outside the map",
+                             f"at {when(i)} the track is at {format_point(P[i])}, {format_amount(outside[i])} m outside the map",
                              time_at(i)))
 
     window = max(lim.min_segment, 1.0)
@@ -1656,7 +1658,7 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
         word = "climb" if chord[worst, 2] >= 0 else "descent"
         out.append(Violation("max_climb", math.degrees(excess[worst]), "deg", i0, _pos(mid),
                              f"from {when(i0)} to {when(i1)} the track has a {word} of {math.degrees(climb[worst]):.1f} deg "
-                             f"over {window:g} m at {_fmt(mid)}, {_by(math.degrees(excess[worst]))} deg over the "
+                             f"over {window:g} m at {format_point(mid)}, {format_amount(math.degrees(excess[worst]))} deg over the "
                              f"{math.degrees(lim.max_climb):g} deg limit", time_at(i0)))
     # turn: the chord over [i, j(i)] against the chord over [j(i), j(j(i))]
     has_next = valid.copy()
@@ -1681,6 +1683,6 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
             v = int(mid_idx[worst])
             out.append(Violation("max_turn", math.degrees(excess[worst]), "deg", v, _pos(P[v]),
                                  f"at {when(v)} the track turns {math.degrees(turn[worst]):.1f} deg within {2 * window:g} m "
-                                 f"at {_fmt(P[v])}, {_by(math.degrees(excess[worst]))} deg over the "
+                                 f"at {format_point(P[v])}, {format_amount(math.degrees(excess[worst]))} deg over the "
                                  f"{math.degrees(lim.max_turn):g} deg limit", time_at(v)))
     return _report(out, w, P, clear, clear_t, pen, length, zlen, **extremes)

@@ -62,6 +62,7 @@ def test_a_tilt_violation_lists_every_spell_past_the_limit_not_only_the_worst():
     check = envelope_check(dataclasses.replace(logged(t, p, v), attitude=att), env)
     (violation,) = [x for x in check.violations if x.constraint == "tilt"]
     assert violation.amount == pytest.approx(10.0)  # the worst spell
+    assert 15.0 < violation.time < 16.0 and f"at t = {violation.time:.1f} s" in violation.message  # and when
     assert "in 2 spells: 1.2-3.6 s (peak " + f"{limit + 6:.1f} deg), 15.0-16.0 s (peak {limit + 10:.1f} deg)" in violation.message
     once = envelope_check(dataclasses.replace(logged(t, p, v), attitude=np.where(t[:, None] > 15.0, att, 0.0)), env)
     assert "spells" not in once.violations[0].message

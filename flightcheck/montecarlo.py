@@ -83,9 +83,16 @@ class WindStudy:
             return self.passed == len(self.draws)
         return self.interval[0] >= self.require
 
+    @property
+    def hungriest(self) -> WindDraw:
+        """The draw that needed the most energy (flown plus reserve), which need not be :attr:`worst`."""
+        return max(self.draws, key=lambda d: d.verdict.metrics["energy_needed_wh"])
+
     def summary(self) -> str:
         lo, hi = self.interval
-        return f"feasible in {self.passed} of {len(self.draws)} draws (95 % Wilson interval {lo:.2f}-{hi:.2f})"
+        most = self.hungriest
+        return (f"feasible in {self.passed} of {len(self.draws)} draws (95 % Wilson interval {lo:.2f}-{hi:.2f}); "
+                f"the most energy needed {most.verdict.metrics['energy_needed_wh']:.1f} Wh, in draw {most.index}")
 
 
 def draw_wind(base_wind, ss: np.random.SeedSequence) -> tuple[float, float, float]:

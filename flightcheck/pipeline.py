@@ -393,7 +393,9 @@ def verdict_document(scenario, result: CheckResult) -> dict:
             "draws": [{"index": d.index, "wind": list(d.wind), "wind_seed": _seed_doc(d.wind_seed),
                        "gust_seed": _seed_doc(d.gust_seed), "feasible": d.verdict.feasible,
                        "first_reason": d.verdict.first_reason() or None,
-                       "end": d.flight.end.name.lower()} for d in study.draws],
+                       "end": d.flight.end.name.lower(), "energy_wh": d.verdict.metrics["energy_wh"],
+                       "energy_needed_wh": d.verdict.metrics["energy_needed_wh"]} for d in study.draws],
+            "most_energy_draw": study.hungriest.index,
         }
     return json_safe(doc)
 

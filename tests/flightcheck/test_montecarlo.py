@@ -58,6 +58,10 @@ def test_check_with_wind_samples_reports_the_fraction_and_is_reproducible(study_
     assert len({json.dumps(d["gust_seed"]) for d in study["draws"]}) == 4
     assert without_timings(a) == without_timings(b)
     assert set(a["seeds"]) == {"planner", "wind", "gusts"} and a["scenario_sha256"] and a["versions"]["jsbsim"]
+    # the battery's worst case is over every draw, not the draw whose margin was least
+    needed = [d["energy_needed_wh"] for d in study["draws"]]
+    assert study["most_energy_draw"] == int(np.argmax(needed))
+    assert study["summary"].endswith(f"the most energy needed {max(needed):.1f} Wh, in draw {int(np.argmax(needed))}")
 
 
 def test_a_draw_is_reproduced_bit_for_bit_from_verdict_json(study_run):
@@ -86,7 +90,8 @@ def test_require_accepts_a_lower_bound(study_run):
 
     class V:
         def __init__(self, ok):
-            self.feasible, self.violations, self.metrics, self.report, self.limits = ok, (), {}, None, ()
+            self.feasible, self.violations, self.report, self.limits = ok, (), None, ()
+            self.metrics = {"energy_needed_wh": 10.0}
 
     class D:
         def __init__(self, i, ok):

@@ -32,7 +32,7 @@
   (no kick on set-point steps), integrator held while a motor is saturated and reset while
   disengaged or with the collective below 0.05 (on the ground).  Outputs are normalised
   torques in [-1, 1]; the mixer adds +-0.25 per unit to each motor's thrust command.
-  Gains start from PX4's multicopter defaults (MC_ROLL_P 4.0, MC_ROLLRATE_P/I/D
+  Gains start from PX4's multicopter defaults (MC_ROLL_P 6.5, MC_ROLLRATE_P/I/D
   0.15/0.2/0.003, MC_YAWRATE_P/I 0.2/0.1) and were tuned on this model (whose thrust follows a
   command with a time constant of about 0.15 s): attitude P 4.0, rate P/I/D 0.3/0.2/0.015,
   yaw-rate P/I 2.0/0.1.  With them, at hover: a 10 deg roll step reaches 90 % in 0.37 s,

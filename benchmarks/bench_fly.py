@@ -13,7 +13,8 @@ install: the controller stages with their anti-windup and clamps, the terrain un
 through :func:`planner.terrain.bilinear`, and the speed), a raw log row
 every other step about 0.7 (power and tracking error are worked out for all rows with numpy
 after the flight), the commands and the four JSBSim steps 0.6. Set-up (model load, hover
-spin-up, the reference table) about 8 ms a flight.
+spin-up, the reference table) 4-8 ms a flight: timed alone in each repeat and printed on its own
+line, with the loop and its log (fly() less its set-up), which is what the 1.3x target is about.
 `flightcheck fly` as a process: importing numpy (~70 ms), the command and JSBSim, the flight,
 and its verdict, whose exact clearance walk runs in the kernel compiled at install (loading it
 and checking the CPU with llvmlite ~25 ms; as Python the walk took ~60 ms for 3 400 samples).
@@ -28,6 +29,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 
 def main() -> None:
@@ -56,8 +59,19 @@ def main() -> None:
     quadx.spin_up(fdm)
     n = int(round(sim * 200))
     run = fdm.run
-    fly_times, bare, cpu_ratio = [], [], []
+    from flightcheck.follower import _heading, _reference
+    from flightcheck.simulator import Simulator
+
+    def set_up():
+        # what fly() does before its loop: the model loaded and spun up at the start, the reference table
+        Simulator(sc, traj.p[0], _heading(sc, traj), dt=1 / 200, substeps=4)
+        _reference(traj, np.arange(int(np.ceil((traj.duration + 20.0) / 0.02)) + 1) * 0.02)
+
+    fly_times, bare, cpu_ratio, setups = [], [], [], []
     for _ in range(args.repeats):  # interleaved, so that a busy spell hits both alike
+        t = time.perf_counter()
+        set_up()
+        setups.append(time.perf_counter() - t)
         t, c = time.perf_counter(), time.process_time()
         fly(sc, traj)
         fly_times.append(time.perf_counter() - t)
@@ -81,7 +95,8 @@ def main() -> None:
             subprocess.run([sys.executable, "-m", "flightcheck", "fly", scenario_arg, str(csv)], check=False,
                            capture_output=True, env=dict(os.environ))
             procs.append(time.perf_counter() - t)
-    f, b, p = min(fly_times), min(bare), min(procs)
+    f, b, p, u = min(fly_times), min(bare), min(procs), min(setups)
+    loop = min(x - y for x, y in zip(fly_times, setups))  # repeat by repeat: fly() less its set-up
 
     def spread(xs):
         return f"{min(xs):.3f}-{max(xs):.3f}"
@@ -91,6 +106,10 @@ def main() -> None:
     print(f"bare JSBSim stepping      {b:7.3f} s ({spread(bare)})  {sim / b:6.0f}x real time")
     print(f"fly() in process          {f:7.3f} s ({spread(fly_times)})  {sim / f:6.0f}x real time  ({f / b:.2f}x bare; "
           f"CPU time {min(cpu_ratio):.2f}x, range {spread(cpu_ratio)})")
+    print(f"  of which set-up           {u:7.3f} s ({spread(setups)})  (model load and spin-up, reference table; "
+          f"timed alone)")
+    print(f"  the loop and its log      {loop:7.3f} s                  ({loop / b:.2f}x bare: fly() less its set-up, "
+          f"repeat by repeat)")
     print(f"`flightcheck fly` process {p:7.3f} s ({spread(procs)})  {sim / p:6.0f}x real time")
 
 if __name__ == "__main__":

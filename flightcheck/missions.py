@@ -745,6 +745,10 @@ def read_waypoints(path: str | os.PathLike, frame, terrain) -> Mission:
         except ValueError:
             raise InputError(f"{src}: {where}: P1-P4, LAT, LON and ALT must be numbers") from None
         if has_home and home is None:
+            if ints[0] != 0:
+                raise InputError(f"{src}: {where} is item {ints[0]}, and a QGC WPL 110 mission starts with home as "
+                                 f"item 0 (as Mission Planner writes it); add the home row, or mark the file QGC WPL "
+                                 f"120 (no home row)")
             if values[4] == 0.0 and values[5] == 0.0:
                 # Mission Planner's home row when no vehicle has set one: no home, not a point off Africa
                 has_home = False

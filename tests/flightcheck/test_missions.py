@@ -487,6 +487,7 @@ def test_waypoints_file_reads_home_and_items_and_names_lines(tmp_path):
         (rows[:2] + [[2, 0, 3, 16, 0, 0, 0, 0, 46.7, 8.2, 20, 1]], "QGC WPL 110", r"line 4 \(NAV_WAYPOINT\) at .* is "
                                                                                   r"outside the DEM"),
         ([[0, 1, 3, 16, 0, 0, 0, 0, LAT0, LON0, 0, 1]], "QGC WPL 110", r"line 2 \(home\) has frame 3"),
+        (rows[1:], "QGC WPL 110", r"line 2 is item 1, and a QGC WPL 110 mission starts with home as item 0"),
     ):
         path.write_text(wpl(bad_rows, header))
         with pytest.raises(InputError, match=match) as e:

@@ -9,7 +9,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flightcheck.flight import GOAL_TOLERANCE, Flight, FlightEnd
-from planner.constraints import CheckReport, Violation, check, check_track, format_amount, format_point
+from planner.constraints import (TOLERANCE, CheckReport, Violation, check, check_track, format_amount,
+                                 format_point)
 
 
 @dataclass(frozen=True)
@@ -373,12 +374,10 @@ def flight_limits_table(scenario, flight: Flight, report: CheckReport, envelope:
         margin = report.threat_margins[k]
         rows.append(Limit(f"threat T{k}", 0.0, margin, margin, "m", f"{th.describe()}; closest {when(i)}", at(i)))
     for k, zone in enumerate(getattr(scenario, "zones", ())):
-        from planner.zones import margin as zone_margin
-
-        d = zone_margin(zone, p, scenario.terrain)  # distance outside the prism (negative inside), m
-        i = int(np.argmin(d))
-        rows.append(Limit(f"zone Z{k}", 0.0, float(d[i]), float(d[i]), "m", f"{zone.describe()}; closest {when(i)}",
-                          at(i)))
+        worst, i, where = _zone_margin_along(zone, p, scenario.terrain, report.zone_lengths[k] > TOLERANCE)
+        said = when(i) if where is None else f"t = {t[i] + where[3] * (t[i + 1] - t[i]):.1f} s at {format_point(where)}"
+        rows.append(Limit(f"zone Z{k}", 0.0, worst, worst, "m", f"{zone.describe()}; closest {said}",
+                          at(i) if where is None else where[:3]))
     i = int(np.argmax(p[:, 2]))
     rows.append(Limit("ceiling", lim.ceiling, float(p[i, 2]), lim.ceiling - float(p[i, 2]), "m", when(i), at(i)))
     for kind, limit, reached, index, where in (
@@ -415,6 +414,40 @@ def flight_limits_table(scenario, flight: Flight, report: CheckReport, envelope:
     rows.append(Limit("goal", GOAL_TOLERANCE, goal_distance, GOAL_TOLERANCE - goal_distance, "m",
                       f"{flight.end.value} at t = {t[-1]:.1f} s", at(len(t) - 1)))
     return tuple(rows)
+
+
+#: Points each track segment near a zone is cut into when the exact check finds the track inside the zone
+#: and no sample is: a graze between two samples, whose depth the row then gives to a few millimetres.
+ZONE_GRAZE_POINTS = 64
+
+
+def _zone_margin_along(zone, p: np.ndarray, terrain, entered: bool):
+    """``(margin, i, where)``: the track's least distance outside ``zone`` (negative inside), m, at sample ``i``.
+
+    Measured at the samples; when the exact check says the track enters the zone (``entered``)
+    and every sample is outside it, the segments whose box meets the zone's are cut into
+    :data:`ZONE_GRAZE_POINTS` points and measured again, so that the row agrees with the
+    violation. ``where`` is then ``(x, y, z, s)``: the point and its fraction ``s`` of segment ``i``;
+    None at a sample.
+    """
+    from planner.zones import margin as zone_margin
+
+    d = zone_margin(zone, p, terrain)  # distance outside the prism (negative inside), m
+    i = int(np.argmin(d))
+    if not (entered and d[i] >= 0.0 and len(p) > 1):
+        return float(d[i]), i, None
+    ring = np.asarray(zone.exterior)
+    lo, hi = np.minimum(p[:-1], p[1:]), np.maximum(p[:-1], p[1:])
+    near = np.flatnonzero((hi[:, 0] >= ring[:, 0].min()) & (lo[:, 0] <= ring[:, 0].max())
+                          & (hi[:, 1] >= ring[:, 1].min()) & (lo[:, 1] <= ring[:, 1].max()))
+    s = np.linspace(0.0, 1.0, ZONE_GRAZE_POINTS)
+    dense = (p[near, None, :] + s[None, :, None] * (p[near + 1] - p[near])[:, None, :]).reshape(-1, 3)
+    dd = zone_margin(zone, dense, terrain)
+    j = int(np.argmin(dd))
+    if dd[j] >= d[i]:
+        return float(d[i]), i, None
+    seg, frac = divmod(j, ZONE_GRAZE_POINTS)
+    return float(dd[j]), int(near[seg]), (*(float(c) for c in dense[j]), float(s[frac]))
 
 
 def _limit_degrees(radians: float) -> float:

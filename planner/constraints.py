@@ -1085,6 +1085,8 @@ class CheckReport:
         Path length, m.
     zone_inside : float
         Length of the path inside no-fly zones, m, summed over zones (0 without any).
+    zone_lengths : tuple of float
+        The length inside each zone, m, in the scenario's order (``zone_inside`` is their sum).
     max_climb_deg : float
         Steepest climb or descent reached, deg: of a segment (:func:`check`), or over the windows
         :func:`check_track` judges climb on (NaN for a track shorter than one window).
@@ -1111,6 +1113,7 @@ class CheckReport:
     length: float
     zone_inside: float = 0.0
     threat_margins: tuple[float, ...] = ()
+    zone_lengths: tuple[float, ...] = ()
     max_climb_deg: float = math.nan
     max_climb_position: tuple[float, float, float] | None = None
     max_climb_index: int | None = None
@@ -1364,6 +1367,7 @@ def _report(out: list, w: KernelWorld, P, clear, clear_t, pen, length: float, zl
         length=length,
         zone_inside=float(zlen.sum()),
         threat_margins=tuple(float(x) for x in margins),
+        zone_lengths=tuple(float(x) for x in zlen.sum(axis=0)),
         **extremes,
     )
 

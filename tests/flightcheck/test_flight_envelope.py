@@ -166,3 +166,26 @@ def test_a_flown_log_with_a_sample_it_cannot_judge_is_refused_not_passed(tmp_pat
     with pytest.raises(InputError, match=needle):
         Flight.read_csv(path)
     assert main(["verify", "paper-case1", str(path), "--output-dir", str(tmp_path / "out")]) == 2
+
+
+def test_a_zone_grazed_between_two_samples_has_its_row_inside_as_its_violation_says():
+    from planner.zones import Zone
+
+    sc = flat_world()
+    t, p, v = straight(sc, 10.0, duration=80.0)  # y = 500, 0.4 m between samples
+    gap = int(np.argmin(np.abs(p[:, 0] - 500.0)))
+    corner_x = 0.5 * (p[gap, 0] + p[gap + 1, 0])  # between two samples
+    # a diamond whose lower corner pokes 5 cm across the track there
+    diamond = np.array([[corner_x, 499.95], [corner_x + 3.0, 502.95], [corner_x, 505.95], [corner_x - 3.0, 502.95]])
+    graze = dataclasses.replace(sc, zones=(Zone(rings=(diamond,), name="graze"),))
+    verdict = verify(graze, logged(t, p, v))
+    (violation,) = [x for x in verdict.violations if x.constraint == "zone"]
+    (row,) = [r for r in verdict.limits if r.constraint == "zone Z0"]
+    # every sample is outside, but the row now reads inside, as the exact check does
+    from planner.zones import margin
+    assert margin(graze.zones[0], p, graze.terrain).min() > 0.0
+    # 5 cm across a right-angled corner: the chord inside is 0.1 m, its middle 0.05 / sqrt(2) m deep
+    assert violation.amount == pytest.approx(0.1, abs=1e-6)
+    assert row.margin < 0.0 and row.margin == pytest.approx(-0.05 / np.sqrt(2.0), abs=0.003)
+    assert row.position[0] == pytest.approx(corner_x, abs=0.01)
+    assert f"closest t = {0.5 * (t[gap] + t[gap + 1]):.1f} s at (" in row.where

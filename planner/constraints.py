@@ -1477,14 +1477,19 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
     return _report(out, w, P, clear, clear_t, pen, length, zlen, **extremes)
 
 
-def assert_feasible(scenario, path) -> CheckReport:
-    """Raise ``AssertionError`` listing every violation unless the path is feasible.
+def assert_feasible(scenario, path, times=None, *, track: bool = False,
+                    world: KernelWorld | None = None) -> CheckReport:
+    """Raise ``AssertionError`` listing the violations unless the path (or track) is feasible.
 
-    Meant for users' own tests: ``constraints.assert_feasible(scenario, my_path)``.
-    Returns the report when the path is feasible.
+    Meant for users' own tests: ``constraints.assert_feasible(scenario, my_path)``, or for a
+    flown log ``assert_feasible(scenario, flown_xyz, times, track=True)``, judged as
+    :func:`check_track` judges it. Returns the report when it is feasible.
     """
     __tracebackhide__ = True  # pytest shows the user's line that failed, not this function's body
-    report = check(scenario, path)
+    if track or times is not None:
+        report = check_track(scenario, path, times, world=world)
+    else:
+        report = check(scenario, path, world=world)
     if not report.feasible:
         raise AssertionError(report.summary())
     return report

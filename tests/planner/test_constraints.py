@@ -813,3 +813,18 @@ def test_the_summary_of_a_long_list_of_violations_stops_at_twenty_and_counts_the
     lines = r.summary().splitlines()
     assert len(lines) == 22 and lines[0] == "infeasible: 100 violation(s)"
     assert lines[-1] == "  ... and 80 more (CheckReport.violations has them all)"
+
+
+def test_assert_feasible_judges_a_flown_track_as_check_track_does():
+    sc = make_world()
+    # a polyline of 8 m pieces: each breaks min_segment as a planned path, none as a flown track
+    x = np.arange(100.0, 901.0, 8.0)
+    track = np.column_stack([x, np.full_like(x, 500.0), np.full_like(x, 50.0)])
+    times = np.arange(len(x)) * 0.8
+    with pytest.raises(AssertionError, match="min_segment|segment 0 is 8.0 m long"):
+        assert_feasible(sc, track)
+    assert assert_feasible(sc, track, times).feasible and assert_feasible(sc, track, track=True).feasible
+    low = track.copy()
+    low[40:45, 2] = 5.0
+    with pytest.raises(AssertionError, match=r"at t = 32\.0 s the track is 5\.0 m above the terrain"):
+        assert_feasible(sc, low, times)

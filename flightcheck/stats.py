@@ -53,12 +53,13 @@ def describe(values) -> dict:
 def ranksum(a, b) -> tuple[float | None, str]:
     """Two-sided Wilcoxon rank-sum test of ``a`` (SCHHO) against ``b``: p-value and ``+ / = / -``.
 
-    Computed with ``scipy.stats.mannwhitneyu(a, b, alternative="two-sided", method="asymptotic")``:
-    the Mann–Whitney U test is the Wilcoxon rank-sum test, and its asymptotic form corrects the
-    variance for ties (``scipy.stats.ranksums`` does not), which matter here because penalised
-    or fully converged runs can tie. ``+`` means ``a`` is significantly lower (better) at
-    :data:`ALPHA`, ``-`` significantly higher, ``=`` no significant difference. Two samples that
-    are one and the same constant give p = 1.
+    Computed with ``scipy.stats.mannwhitneyu(a, b, alternative="two-sided")`` (the Mann–Whitney U
+    test is the Wilcoxon rank-sum test): the exact distribution of U when a sample has at most 8
+    values and there are no ties, else the normal approximation, with its variance corrected for
+    ties (``scipy.stats.ranksums`` does not, and penalised or fully converged runs can tie) and a
+    continuity correction. ``+`` means ``a`` is significantly lower (better) at :data:`ALPHA`,
+    ``-`` significantly higher, ``=`` no significant difference. Two samples that are one and the
+    same constant give p = 1.
     """
     from scipy.stats import mannwhitneyu
 
@@ -66,7 +67,7 @@ def ranksum(a, b) -> tuple[float | None, str]:
     if x.size == 0 or y.size == 0:
         return None, ""
     # inf (no finite evaluation) ranks behind everything; mannwhitneyu ranks inf correctly
-    res = mannwhitneyu(x, y, alternative="two-sided", method="asymptotic")
+    res = mannwhitneyu(x, y, alternative="two-sided", method="auto")
     p = float(res.pvalue)
     if not math.isfinite(p):
         p = 1.0
@@ -74,6 +75,22 @@ def ranksum(a, b) -> tuple[float | None, str]:
         return p, "="
     # U counts pairs with x > y: below half of the pairs, SCHHO's values tend to be lower
     return p, "+" if res.statistic < x.size * y.size / 2 else "-"
+
+
+def holm(pvalues) -> list[float]:
+    """Holm's step-down adjustment of a family of p-values, in their order: reject where the result is below alpha.
+
+    The ``i``-th smallest of ``m`` is multiplied by ``m - i`` (``i`` from 0) and the results are made
+    non-decreasing in that order, capped at 1: the family-wise error stays at alpha.
+    """
+    p = [float(v) for v in pvalues]
+    order = sorted(range(len(p)), key=lambda i: p[i])
+    out = [1.0] * len(p)
+    running = 0.0
+    for rank, i in enumerate(order):
+        running = max(running, min(1.0, (len(p) - rank) * p[i]))
+        out[i] = running
+    return out
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.96) -> tuple[float, float]:
@@ -229,11 +246,16 @@ class Claim:
         The measured counterpart: the smallest and largest value over the cases and baselines.
     holds : bool or None
         True when the measured advantage is at least the paper's lowest figure in every case (and
-        against every baseline the claim names); None when the batch cannot test it.
+        against every baseline the claim names) and, for a claim on cost, significant in each of
+        those comparisons; False when it falls short somewhere; None when the batch cannot test
+        it or the data cannot tell (too few runs, no significant difference).
     in_range : str
         In how many of the comparisons the measured value falls inside the paper's range.
     detail : str
         Every measured value, case by case.
+    qualifier : str
+        Said after the verdict: why a claim with data is not shown, that it holds by more than the
+        paper's range, or on which of the paper's cases it was measured.
     """
 
     claim: str
@@ -241,10 +263,14 @@ class Claim:
     holds: bool | None
     in_range: str
     detail: str
+    qualifier: str = ""
 
     @property
     def verdict(self) -> str:
-        return {True: "holds", False: "does not hold", None: "not tested"}[self.holds]
+        word = {True: "holds", False: "does not hold", None: "not tested"}[self.holds]
+        if self.holds is None and self.qualifier:
+            word = "not shown"
+        return f"{word} ({self.qualifier})" if self.qualifier else word
 
 
 def _advantage(baseline, schho) -> float:
@@ -254,19 +280,38 @@ def _advantage(baseline, schho) -> float:
     return 100.0 * (baseline - schho) / abs(baseline)
 
 
+def _coverage(cases) -> str:
+    """``""`` when ``cases`` are the paper's four, else which of them were run (and how many others)."""
+    from flightcheck.batch.grid import PAPER_CASES
+
+    theirs = [c for c in cases if c in PAPER_CASES]
+    if len(theirs) == len(PAPER_CASES) and len(theirs) == len(cases):
+        return ""
+    others = len(cases) - len(theirs)
+    said = f"on {len(theirs)} of the paper's {len(PAPER_CASES)} cases"
+    return said + (f" and {others} other scenario(s)" if others else "")
+
+
 def _pct_claim(cells, cases, baselines, field: str, text: str, lo: float, hi: float) -> Claim:
+    """A claim "SCHHO is better by lo–hi %" on ``field``; on the cost, each comparison must also be significant.
+
+    Significance is the rank-sum test of the summary rows, Holm-adjusted over the claim's own
+    comparisons (a claim against three baselines in four cases makes twelve tests).
+    """
     missing = [a for a in (REFERENCE, *baselines) if not any((c, a) in cells for c in cases)]
     if not baselines:
         missing.append("another algorithm")
     if not cases or missing:
         return Claim(text, f"not measured (needs {', '.join(missing) or 'a scenario'})", None, "", "")
-    values, parts = [], []
+    values, parts, tests = [], [], []
     for c in cases:
         ref = cells.get((c, REFERENCE), {}).get(field)
         for a in baselines:
-            d = _advantage(cells.get((c, a), {}).get(field), ref)
+            row = cells.get((c, a), {})
+            d = _advantage(row.get(field), ref)
             values.append(d)
             parts.append(f"{c} vs {a}: {d:+.2f} %" if math.isfinite(d) else f"{c} vs {a}: no value")
+            tests.append((row.get("p_value"), row.get("vs_schho")))
     finite = [v for v in values if math.isfinite(v)]
     # a comparison without a value (no feasible best path, a mean of no runs) leaves the claim untested
     holds = (min(finite) >= lo) if len(finite) == len(values) else None
@@ -274,16 +319,34 @@ def _pct_claim(cells, cases, baselines, field: str, text: str, lo: float, hi: fl
     if len(finite) < len(values):
         measured += f" ({len(finite)} of {len(values)} comparisons measurable)"
     inside = sum(lo <= v <= hi for v in finite)
-    return Claim(text, measured, holds, f"{inside} of {len(values)}", "; ".join(parts))
+    qualifier = []
+    if field == "mean_cost" and holds:
+        # the means say SCHHO is better by enough; the rank-sum tests must say it is better at all
+        adjusted = holm([1.0 if p is None else p for p, _ in tests])
+        unshown = sum(not (q < ALPHA and sign == "+") for q, (_, sign) in zip(adjusted, tests))
+        if unshown:
+            holds = None
+            qualifier.append(f"{unshown} of {len(tests)} comparisons not significant at {ALPHA:g} after Holm's "
+                             f"correction")
+    if holds and inside < len(values):
+        qualifier.append(f"by more than the paper's range in {len(values) - inside} of {len(values)}")
+    if holds is not None or qualifier:
+        coverage = _coverage(cases)
+        if coverage:
+            qualifier.append(coverage)
+    return Claim(text, measured, holds, f"{inside} of {len(values)}", "; ".join(parts), "; ".join(qualifier))
 
 
 def claims(summary: list[dict], protocol: str = "paper") -> list[Claim]:
     """The claims of docs/model.md §9, each with its measured value and whether it holds, for one protocol.
 
     A percentage claim "SCHHO is better by lo–hi %" holds when SCHHO's advantage is at least ``lo``
-    in every case and against every baseline it names; ``in_range`` counts the comparisons that
-    fall inside ``[lo, hi]``. "Lowest std" holds when SCHHO's standard deviation is the lowest of
-    all algorithms in every case. Advantages are in % of the baseline's value.
+    in every case and against every baseline it names, and, for the mean cost, when each of those
+    comparisons is significant in SCHHO's favour after Holm's correction over the claim (else it
+    is "not shown"); ``in_range`` counts the comparisons that fall inside ``[lo, hi]``, and a claim
+    that holds by more says so. "Lowest std" holds when SCHHO's standard deviation is the lowest
+    of all algorithms in every case. A batch of other cases than the paper's four says on which it
+    was measured. Advantages are in % of the baseline's value.
     """
     rows = [r for r in summary if r["protocol"] == protocol]
     cells = {(r["scenario"], r["algorithm"]): r for r in rows}
@@ -316,7 +379,7 @@ def claims(summary: list[dict], protocol: str = "paper") -> list[Claim]:
             parts.append(f"{c}: SCHHO {ref:.4g}, lowest other {best_other} {rivals[best_other]:.4g}"
                          if best_other is not None else f"{c}: no other algorithm")
         out.append(Claim(text, f"lowest in {lowest} of {len(cases)} cases", lowest == len(cases),
-                         f"{lowest} of {len(cases)}", "; ".join(parts)))
+                         f"{lowest} of {len(cases)}", "; ".join(parts), _coverage(cases)))
     out.append(_pct_claim(cells, cases, tuple(others), "best_length_m",
                           "SCHHO's best path is 0.95–10.8 % shorter than the others'", 0.95, 10.8))
     out.append(_pct_claim(cells, cases, tuple(others), "mean_time_s",

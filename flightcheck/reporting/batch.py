@@ -319,13 +319,15 @@ def _p(v) -> str:
     return "—" if v is None else (f"{v:.2g}" if v >= 1e-3 else f"{v:.1e}")
 
 
-_SUMMARY_HEAD = ("algorithm", "best", "mean", "std", "median", "feasible", "mean nfev", "time (s)", "memory (KiB)",
+_SUMMARY_HEAD = ("algorithm", "best", "mean", "mean (feasible)", "std", "median", "feasible", "mean nfev", "time (s)",
+                 "memory (KiB)",
                  "best length (m)", "mean length (m)", "best avg height (m)", "mean avg height (m)",
                  "p vs SCHHO", "vs SCHHO")
 
 
 def _summary_cells(r) -> list[str]:
-    return [r["algorithm"], fmt(r["best_cost"]), fmt(r["mean_cost"]), fmt(r["std_cost"]), fmt(r["median_cost"]),
+    return [r["algorithm"], fmt(r["best_cost"]), fmt(r["mean_cost"]), fmt(r.get("mean_cost_feasible")),
+            fmt(r["std_cost"]), fmt(r["median_cost"]),
             _pct(r["feasible_rate"]), fmt(r["mean_nfev"], ".0f"), fmt(r["mean_time_s"], ".3f"),
             fmt(r["mean_peak_mem_kib"], ".0f"), fmt(r["best_length_m"], ".1f"), fmt(r["mean_length_m"], ".1f"),
             fmt(r["best_avg_height_m"], ".1f"), fmt(r["mean_avg_height_m"], ".1f"), _p(r.get("p_value")),
@@ -454,7 +456,8 @@ def _settings_lines(manifest) -> list[str]:
     return lines
 
 
-#: Fewest runs per cell with which the two-sided rank-sum test can reach p < 0.05 (3 give 0.081 at best).
+#: Fewest runs per cell with which the two-sided rank-sum test can reach p < 0.05 (3 against 3 give 0.1 at best,
+#: 4 against 4 give 0.029: the exact test).
 MIN_RUNS_FOR_SIGNIFICANCE = 4
 
 
@@ -469,8 +472,11 @@ _NOTES = [
     "Costs are the penalised costs the optimizers minimise (docs/model.md §5): a feasible path costs below about 2, "
     "an infeasible one above 10, so means include the penalties of infeasible runs.",
     "std is the sample standard deviation (ddof = 1; none for one run). p vs SCHHO: two-sided Wilcoxon rank-sum test "
-    "(scipy.stats.mannwhitneyu, asymptotic, tie-corrected) of the algorithm's costs against SCHHO's; "
-    "vs SCHHO: + SCHHO significantly better (p < 0.05), - significantly worse, = no significant difference.",
+    "(scipy.stats.mannwhitneyu: exact with 8 or fewer runs on a side and no ties, else the normal approximation with tie and continuity corrections) of the algorithm's costs against SCHHO's; "
+    "vs SCHHO: + SCHHO significantly better (p < 0.05), - significantly worse, = no significant difference. These "
+    "p-values are each test's own, uncorrected for the number of tests in the table; a claim on cost holds only where "
+    "each of its comparisons is significant after Holm's correction over that claim's comparisons (else: not shown).",
+    "mean (feasible) is the mean cost over the feasible runs alone, beside the mean over all runs with their penalties.",
     "Best length and best average height are those of the lowest-cost run's path, when it is feasible; the means are "
     "over feasible runs.",
     "Time is the optimizer's wall time per run. Memory (the measure is named in the settings above) is by default "
@@ -706,6 +712,6 @@ def write_function_report(out: Path, records, summary, manifest) -> dict:
     for v in manifest["variants"]:
         report.section(f"{v} functions", _FUNCTION_HEAD, [_function_cells(r) for r in summary if r["variant"] == v])
     report.notes(["std: sample standard deviation; p vs SCHHO: two-sided Wilcoxon rank-sum test "
-                  "(scipy.stats.mannwhitneyu, asymptotic, tie-corrected); + SCHHO significantly better, - worse, "
+                  "(scipy.stats.mannwhitneyu: exact with 8 or fewer runs on a side and no ties, else the normal approximation with tie and continuity corrections), uncorrected for the number of tests; + SCHHO significantly better, - worse, "
                   "= no significant difference (p < 0.05).", *_few_runs_note(manifest["runs"])])
     return report.write(out, figures, files)

@@ -77,10 +77,14 @@ def test_flown_rows_count_runs_once_and_flights_each():
 
 
 def test_ranksum_by_hand():
-    # U = 0, mu = 4.5, sigma = sqrt(3 * 3 * 7 / 12) = 2.29129; z = (4.5 - 0.5) / sigma = 1.74574
+    # small and without ties: the exact test. U = 0 is the most extreme of C(6, 3) = 20 orderings
+    # on each side: p = 2 / 20
     p, sign = stats.ranksum([1, 2, 3], [4, 5, 6])
-    assert p == pytest.approx(2 * (1 - 0.5 * (1 + math.erf(1.745743 / math.sqrt(2)))), abs=1e-6)
-    assert p == pytest.approx(0.08086, abs=1e-5) and sign == "="
+    assert p == pytest.approx(0.1, abs=1e-12) and sign == "="
+    # with a tie the normal approximation, tie- and continuity-corrected: U = 0.5, mu = 4.5,
+    # sigma^2 = 9 / 12 (7 - (2^3 - 2) / (6 * 5)) = 5.1, z = (4.5 - 0.5 - 0.5) / sqrt(5.1)
+    p, _ = stats.ranksum([1, 2, 4], [4, 5, 6])
+    assert p == pytest.approx(2 * (1 - 0.5 * (1 + math.erf(3.5 / math.sqrt(5.1) / math.sqrt(2)))), abs=1e-9)
     p, sign = stats.ranksum(range(10), range(10, 20))
     assert p == pytest.approx(1.8267e-4, rel=1e-3) and sign == "+"
     assert stats.ranksum(range(10, 20), range(10))[1] == "-"
@@ -102,18 +106,23 @@ def test_summary_rows_test_each_algorithm_against_schho():
 # ------------------------------------------------------------------------------------ claims
 
 
-def summary_row(case, algorithm, mean, std, length, time):
+def summary_row(case, algorithm, mean, std, length, time, p=1e-6):
+    # the rank-sum test of a baseline's costs against SCHHO's: significant in SCHHO's favour by default
+    test = (None, "") if algorithm == "schho" else (p, "+" if p < 0.05 else "=")
     return {"scenario": case, "protocol": "paper", "algorithm": algorithm, "mean_cost": mean, "std_cost": std,
-            "best_length_m": length, "mean_time_s": time}
+            "best_length_m": length, "mean_time_s": time, "p_value": test[0], "vs_schho": test[1]}
 
 
-def fabricated(hho_mean_case2=1.02, schho_std=0.01):
+CASES = ("paper-case1", "paper-case2", "paper-case3", "paper-case4")
+
+
+def fabricated(hho_mean_case2=1.02, schho_std=0.01, pso_p=1e-6, cases=CASES):
     rows = []
-    for case in ("c1", "c2"):
+    for case in cases:
         rows += [
             summary_row(case, "schho", 1.00, schho_std, 1000.0, 0.90),
-            summary_row(case, "hho", 1.02 if case == "c1" else hho_mean_case2, 0.02, 1020.0, 1.0),  # +1.96 %
-            summary_row(case, "pso", 1.05, 0.03, 1030.0, 1.0),
+            summary_row(case, "hho", hho_mean_case2 if case == "paper-case2" else 1.02, 0.02, 1020.0, 1.0),  # +1.96 %
+            summary_row(case, "pso", 1.05, 0.03, 1030.0, 1.0, p=pso_p),
             summary_row(case, "sca", 1.10, 0.04, 1050.0, 1.1),
             summary_row(case, "woa", 1.08, 0.05, 1040.0, 1.0),
         ]
@@ -123,7 +132,7 @@ def fabricated(hho_mean_case2=1.02, schho_std=0.01):
 def test_every_claim_holds_on_a_summary_made_to_hold():
     cs = stats.claims(fabricated())
     assert [c.holds for c in cs] == [True] * 5
-    assert cs[0].measured == "+1.96 … +1.96 %" and cs[0].in_range == "2 of 2"
+    assert cs[0].measured == "+1.96 … +1.96 %" and cs[0].in_range == "4 of 4"
     assert all(c.verdict == "holds" for c in cs)
 
 
@@ -132,7 +141,7 @@ def test_a_claim_that_does_not_hold_is_marked_so():
     cs = stats.claims(fabricated(hho_mean_case2=0.99))
     first = cs[0]
     assert first.holds is False and first.verdict == "does not hold"
-    assert "c2 vs hho: -1.01 %" in first.detail and first.in_range == "1 of 2"
+    assert "paper-case2 vs hho: -1.01 %" in first.detail and first.in_range == "3 of 4"
     assert [c.holds for c in cs[1:]] == [True] * 4
     table = md_table(("claim", "measured", "in range", "verdict"), [claim_cells(c) for c in cs])
     assert table.count("DOES NOT HOLD") == 1
@@ -146,7 +155,7 @@ def test_a_smaller_advantage_than_claimed_does_not_hold():
 
 def test_not_the_lowest_std_does_not_hold():
     cs = stats.claims(fabricated(schho_std=0.025))
-    assert cs[2].holds is False and cs[2].measured == "lowest in 0 of 2 cases"
+    assert cs[2].holds is False and cs[2].measured == "lowest in 0 of 4 cases"
 
 
 def test_claims_without_the_algorithms_they_name_are_not_tested():
@@ -166,8 +175,8 @@ def test_claims_that_the_data_cannot_support_are_not_tested():
     rows = fabricated()
     rows[0] = {**rows[0], "best_length_m": None}
     claim = stats.claims(rows)[3]
-    assert claim.holds is None and "4 of 8 comparisons measurable" in claim.measured
-    assert "c1 vs hho: no value" in claim.detail
+    assert claim.holds is None and "12 of 16 comparisons measurable" in claim.measured
+    assert "paper-case1 vs hho: no value" in claim.detail
 
 
 def test_the_best_path_of_a_cell_without_a_feasible_run_has_no_length():
@@ -185,3 +194,32 @@ def test_the_report_says_when_too_few_runs_make_every_comparison_read_equal():
     assert stats.ranksum(list(range(n)), list(range(10, 10 + n)))[0] < stats.ALPHA
     assert stats.ranksum(list(range(n - 1)), list(range(10, 9 + n)))[0] > stats.ALPHA
     assert _few_runs_note(n - 1) and not _few_runs_note(n)
+
+
+def test_holm_adjusts_a_family_of_p_values_step_down():
+    # sorted 0.01, 0.02, 0.03, 0.2: times 4, 3, 2, 1 = 0.04, 0.06, 0.06 (kept non-decreasing), 0.2
+    assert stats.holm([0.03, 0.01, 0.2, 0.02]) == pytest.approx([0.06, 0.04, 0.2, 0.06])
+    assert stats.holm([0.5, 0.9]) == [1.0, 1.0] and stats.holm([]) == []
+
+
+def test_a_cost_claim_whose_comparisons_are_not_significant_is_not_shown():
+    # SCHHO's mean is better than PSO's by enough, but the rank-sum tests cannot tell them apart
+    cs = stats.claims(fabricated(pso_p=0.3))
+    second = cs[1]
+    assert second.holds is None
+    assert second.verdict == "not shown (4 of 12 comparisons not significant at 0.05 after Holm's correction)"
+    # each significant alone, but not after Holm's correction over the claim's twelve tests
+    borderline = stats.claims(fabricated(pso_p=0.02))[1]  # the four 0.02s, 5th to 12th smallest: x 4 = 0.08
+    assert borderline.holds is None and "4 of 12 comparisons not significant" in borderline.verdict
+    assert stats.claims(fabricated(pso_p=0.001))[1].holds is True
+
+
+def test_a_claim_that_holds_by_more_than_the_paper_says_and_on_part_of_its_cases_says_so():
+    # SCHHO 50 % better than HHO, against the paper's 1.06-3.61 %
+    rows = [{**r, "mean_cost": 2.0} if r["algorithm"] == "hho" else r for r in fabricated()]
+    first = stats.claims(rows)[0]
+    assert first.holds is True and first.verdict == "holds (by more than the paper's range in 4 of 4)"
+    partial = stats.claims(fabricated(cases=CASES[:2]))[0]
+    assert partial.holds is True and partial.verdict == "holds (on 2 of the paper's 4 cases)"
+    other = stats.claims(fabricated(cases=("jacksboro",)))[2]
+    assert other.verdict.endswith("(on 0 of the paper's 4 cases and 1 other scenario(s))")

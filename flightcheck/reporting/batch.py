@@ -485,7 +485,11 @@ _NOTES = [
     "tracemalloc-traced allocations during a second, traced repetition of the run (Python and numpy allocations; "
     "numba's internal buffers are not seen). Neither is measured on Dask workers, whose threads share a process.",
     "A claim holds when SCHHO's measured advantage is at least the paper's lowest figure in every case and "
-    "against every baseline the claim names.",
+    "against every baseline the claim names, and, for the mean cost, when each of those comparisons is significant "
+    "in SCHHO's favour after Holm's correction over the claim (else it is not shown: the means differ, the tests "
+    "cannot tell the runs apart). A mean cost includes the penalties of infeasible runs, so a baseline that fails "
+    "often is far behind in mean while its feasible runs may be as good; compare mean (feasible). The verdict says "
+    "when the advantage is larger than the paper's range, and on which of the paper's cases it was measured.",
 ]
 
 

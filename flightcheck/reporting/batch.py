@@ -56,10 +56,19 @@ def write_summary(out: Path, rows: list[dict], columns, extra: dict | None = Non
 # ----------------------------------------------------------------------------------- plotting
 
 
+#: Each registered algorithm's colour (tab10), the same in every report whatever the order or the
+#: selection; tab10's red (index 3), the threats' colour, and its orange (1), close to it on a map,
+#: are left out.
+ALGORITHM_COLOURS = {"schho": 0, "hho": 2, "pso": 4, "sca": 5, "woa": 6, "cmaes": 7}
+#: Colours, in order, for an algorithm not in :data:`ALGORITHM_COLOURS` (one registered later).
+_OTHER_COLOURS = (8, 9)
+
+
 def _colours(algorithms) -> dict:
-    # one colour per algorithm across every figure of a report
+    """One colour per algorithm across every figure of a report, and across reports."""
     cmap = matplotlib.colormaps["tab10"]
-    return {a: cmap(i % 10) for i, a in enumerate(algorithms)}
+    others = iter(_OTHER_COLOURS * (1 + len(algorithms)))
+    return {a: cmap(ALGORITHM_COLOURS[a] if a in ALGORITHM_COLOURS else next(others)) for a in algorithms}
 
 
 def _grid(rows: int, cols: int, w: float = 4.2, h: float = 3.4):
@@ -173,7 +182,7 @@ def _boxplot(ax, data: dict, colours) -> None:
     """One box per algorithm of ``data`` (``{algorithm: values}``), in the algorithm's colour."""
     if not data:
         return
-    bp = ax.boxplot(list(data.values()), patch_artist=True, widths=0.6)
+    bp = ax.boxplot(list(data.values()), patch_artist=True, widths=0.6, medianprops={"color": "black"})
     ax.set_xticks(range(1, len(data) + 1), list(data), fontsize=8)
     for patch, a in zip(bp["boxes"], data):
         patch.set_facecolor(colours[a])

@@ -385,3 +385,15 @@ def test_the_nearest_point_search_gives_the_same_answer_by_pairs_and_by_k_d_tree
     by_pairs = check._along(main, s, points)
     monkeypatch.setattr(check, "KD_TREE_PAIRS", 0)
     assert np.array_equal(check._along(main, s, points), by_pairs)
+
+
+def test_an_algorithm_keeps_its_colour_in_every_batch_report_and_none_is_the_threats_red():
+    import matplotlib
+
+    from flightcheck.reporting.batch import _colours
+
+    red = matplotlib.colormaps["tab10"](3)
+    a = _colours(["schho", "pso"])
+    b = _colours(["hho", "pso", "sca", "schho", "woa", "cmaes", "newcomer"])
+    assert a["pso"] == b["pso"] and a["schho"] == b["schho"]
+    assert red not in b.values() and len(set(b.values())) == len(b)

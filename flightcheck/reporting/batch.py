@@ -94,10 +94,17 @@ def _costs(recs) -> list[float]:
     return [np.nan if r.cost is None else r.cost for r in recs]
 
 
-def _best_waypoints(recs) -> np.ndarray:
+def _best_waypoints(recs) -> tuple[np.ndarray, bool]:
+    """The waypoints of the lowest-cost run of a cell, and whether that run's path is feasible."""
     runs = _runs(recs)
     costs = [np.inf if r.cost is None else r.cost for r in runs]
-    return np.asarray(runs[int(np.argmin(costs))].waypoints)
+    best = runs[int(np.argmin(costs))]
+    return np.asarray(best.waypoints), bool(best.feasible)
+
+
+def _path_style(a: str, feasible: bool) -> dict:
+    # a best path that is infeasible (every run of the cell was) is drawn, but dashed and said so
+    return {"label": a, "ls": "-"} if feasible else {"label": f"{a} (infeasible: no feasible run)", "ls": "--"}
 
 
 _PROTOCOL_NAMES = {"paper": "paper protocol (same N, T)", "budget": "equal budget (same max_nfev)"}
@@ -141,8 +148,8 @@ def fig_best_paths_map(scenarios, cells, algorithms, protocols):
         F.zone_footprints(ax, getattr(sc, "zones", ()), lw=0.8)
         for a in algorithms:
             if recs := cells.get((sc.name, p, a)):
-                w = _best_waypoints(recs)
-                ax.plot(w[:, 0], w[:, 1], "-o", ms=2, lw=1.2, color=colours[a], label=a)
+                w, feasible = _best_waypoints(recs)
+                ax.plot(w[:, 0], w[:, 1], marker="o", ms=2, lw=1.2, color=colours[a], **_path_style(a, feasible))
         F.start_goal(ax, sc, size=7, labels=False)
     # the legend's own entry: a dome's footprint is not where it can be flown through, only under
     axes[0][0].plot([], [], color="red", lw=0.8, label="threat's ground footprint (a dome's top can be flown over)")
@@ -160,8 +167,8 @@ def fig_best_paths_3d(scenarios, cells, algorithms, protocols):
             F.scene_3d(ax, sc, max_cells=50, alpha=0.5, lw=0.3, colour="red")
             for a in algorithms:
                 if recs := cells.get((sc.name, p, a)):
-                    w = _best_waypoints(recs)
-                    ax.plot(w[:, 0], w[:, 1], w[:, 2], lw=1.4, color=colours[a], label=a)
+                    w, feasible = _best_waypoints(recs)
+                    ax.plot(w[:, 0], w[:, 1], w[:, 2], lw=1.4, color=colours[a], **_path_style(a, feasible))
             ax.set_title(_title(sc.name, p, protocols), fontsize=9)
             ax.tick_params(labelsize=6)
             for axis, name in ((ax.set_xlabel, "x east (m)"), (ax.set_ylabel, "y north (m)"), (ax.set_zlabel, "z (m)")):
@@ -197,7 +204,8 @@ def fig_cost_boxplots(scenarios, cells, algorithms, protocols):
         data = {a: _costs(_runs(cells[sc.name, p, a])) for a in algorithms if cells.get((sc.name, p, a))}
         _boxplot(ax, data, colours)
         _log_if_wide(ax, [x for d in data.values() for x in d])
-        ax.set_ylabel("cost (penalised; > 10 infeasible)", fontsize=8)
+        log = " (log scale)" if ax.get_yscale() == "log" else ""
+        ax.set_ylabel(f"cost (penalised; > 10 infeasible){log}", fontsize=8)
     return fig
 
 
@@ -252,9 +260,11 @@ def fig_convergence(scenarios, cells, algorithms, protocols):
                 _convergence(ax, _runs(recs), colours[a], a)
         ax.set_yscale("log")
         ax.set_xlabel("evaluations (nfev)", fontsize=8)
-        ax.set_ylabel("best cost so far", fontsize=8)
+        ax.set_ylabel("best cost so far (log scale)", fontsize=8)
     axes[0][0].legend(fontsize=7)
-    fig.suptitle("median best-so-far cost (line) and interquartile range over runs (band)", fontsize=10)
+    # on one column of panels the title takes two lines, or it is cut at the figure's edges
+    gap = "\n" if len(axes[0]) == 1 else " "
+    fig.suptitle(f"median best-so-far cost (line) and{gap}interquartile range over runs (band)", fontsize=10)
     return fig
 
 
@@ -416,8 +426,11 @@ _CLAIM_HEAD = ("claim (paper)", "measured", "within the paper's range", "verdict
 
 
 def claim_cells(c) -> list[str]:
-    """A claims-table row of one :class:`flightcheck.stats` claim; a failed verdict in capitals."""
-    return [c.claim, c.measured, c.in_range, c.verdict.upper() if c.holds is False else c.verdict]
+    """A claims-table row of one :class:`flightcheck.stats` claim; a failed verdict's words in capitals."""
+    verdict = c.verdict
+    if c.holds is False:  # the verdict, not its qualifier
+        verdict = "DOES NOT HOLD" + verdict[len("does not hold"):]
+    return [c.claim, c.measured, c.in_range, verdict]
 
 
 def md_table(head, rows) -> str:

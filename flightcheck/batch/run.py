@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import time
 from dataclasses import asdict, dataclass, field
@@ -83,6 +84,8 @@ def _run(tasks, kind: str, out: Path, manifest: dict, *, workers, scheduler, res
         check_scheduler(scheduler)
     out.mkdir(parents=True, exist_ok=True)
     check_manifest(out, manifest, resume)
+    # every session that added records, and the code it ran: a resumed batch may mix versions
+    manifest["sessions"] = _earlier_sessions(out) if resume else []
     atomic_write_json(out / MANIFEST_FILE, manifest)
     store = ResultStore(out / RESULTS_FILE, kind)
     recorded = {}
@@ -120,8 +123,44 @@ def _run(tasks, kind: str, out: Path, manifest: dict, *, workers, scheduler, res
     wall = time.perf_counter() - t0
     # for the report, not for --resume: what ran this session and where (times depend on it)
     manifest["provenance"] = provenance(workers, scheduler, wall, len(todo_tasks))
+    if todo_tasks:
+        other = sorted({e.get("code") for e in manifest["sessions"] if e.get("computed")} - {manifest["provenance"]["code"]},
+                       key=str)
+        if other and log is not None:
+            log(f"note: {skipped} run(s) of this batch were recorded by other code ({', '.join(map(str, other))}; now "
+                f"{manifest['provenance']['code']}): they may not agree with this session's")
+        manifest["sessions"].append(manifest["provenance"])
+        atomic_write_json(out / MANIFEST_FILE, manifest)
     records = [recorded[k] for task in tasks for k in task.keys() if k in recorded]
     return records, len(todo_tasks), skipped, wall
+
+
+def _earlier_sessions(out: Path) -> list:
+    """The ``sessions`` a folder's ``batch.json`` records (none for a batch from before they were)."""
+    try:
+        old = json.loads((out / MANIFEST_FILE).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return []
+    sessions = old.get("sessions") if isinstance(old, dict) else None
+    return [e for e in sessions if isinstance(e, dict)] if isinstance(sessions, list) else []
+
+
+def code_digest() -> str:
+    """The first 12 hex digits of a SHA-256 over the project's code and aircraft files (planner, flightcheck, aircraft).
+
+    What a batch's records were computed with: two sessions of one batch with different digests ran
+    different code.
+    """
+    import hashlib
+
+    root = Path(__file__).resolve().parents[2]
+    h = hashlib.sha256()
+    for package in ("planner", "flightcheck", "aircraft"):
+        for f in sorted((root / package).rglob("*")):
+            if f.suffix in (".py", ".xml", ".toml") and "__pycache__" not in f.parts:
+                h.update(str(f.relative_to(root)).encode())
+                h.update(f.read_bytes())
+    return h.hexdigest()[:12]
 
 
 def provenance(workers, scheduler, wall: float, computed: int) -> dict:
@@ -134,7 +173,8 @@ def provenance(workers, scheduler, wall: float, computed: int) -> dict:
 
     where = f"the Dask cluster at {scheduler}" if scheduler is not None else \
         f"{default_workers() if workers is None else int(workers)} local process(es)"
-    return {"flightcheck": flightcheck.__version__, "python": platform.python_version(), **dependency_versions(),
+    return {"flightcheck": flightcheck.__version__, "code": code_digest(), "python": platform.python_version(),
+            **dependency_versions(),
             "machine": f"{platform.machine()}, {os.cpu_count()} cores", "workers": where,
             "finished": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "wall_time_s": round(wall, 1), "computed": computed}

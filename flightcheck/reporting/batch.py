@@ -447,9 +447,20 @@ def _provenance_lines(manifest) -> list[str]:
     if p is None:
         return []
     libraries = ", ".join(f"{k} {p[k]}" for k in ("numpy", "scipy", "numba", "casadi", "jsbsim") if p.get(k))
-    return [f"software: flightcheck {p['flightcheck']}, Python {p['python']}, {libraries}; kernels {p['kernels']}",
-            f"machine: {p['machine']}; runs on {p['workers']}; {p['computed']} run(s) computed in "
-            f"{p['wall_time_s']:g} s, finished {p['finished']}"]
+    code = f" (code {p['code']})" if p.get("code") else ""
+    lines = [f"software: flightcheck {p['flightcheck']}{code}, Python {p['python']}, {libraries}; kernels {p['kernels']}",
+             f"machine: {p['machine']}; runs on {p['workers']}; {p['computed']} run(s) computed in "
+             f"{p['wall_time_s']:g} s, finished {p['finished']}"]
+    sessions = [e for e in manifest.get("sessions", ()) if e.get("computed")]
+    if len(sessions) > 1:
+        codes = {}
+        for e in sessions:
+            codes[e.get("code") or "unrecorded"] = codes.get(e.get("code") or "unrecorded", 0) + e["computed"]
+        said = ", ".join(f"{c}: {n} run(s)" for c, n in codes.items())
+        lines.append(f"sessions: {len(sessions)} added runs; " + (
+            f"the same code in all ({said})" if len(codes) == 1 else
+            f"with different code ({said}): the records may not agree"))
+    return lines
 
 
 def _settings_lines(manifest) -> list[str]:

@@ -461,3 +461,20 @@ def test_a_run_whose_plan_failed_does_not_pass_on_its_smoothed_trajectory(tmp_pa
     (r,) = res.records
     assert not r.feasible and r.smooth_feasible
     assert r.passed is False and res.summary[0]["pass_rate"] == 0.0
+
+
+def test_a_resumed_batch_records_each_session_and_says_when_the_code_changed(tmp_path, monkeypatch):
+    from flightcheck.batch import run as batch_run
+
+    out = tmp_path / "sessions"
+    first = run_batch(SCENARIOS, ALGORITHMS, RUNS - 1, PROTOCOLS, SETTINGS, out, workers=1, write_report=False)
+    manifest = json.loads((out / "batch.json").read_text())
+    (session,) = manifest["sessions"]
+    assert session["computed"] == first.computed and session["code"] == batch_run.code_digest()
+    said = []
+    monkeypatch.setattr(batch_run, "code_digest", lambda: "0123456789ab")  # as after an edit of the code
+    run_batch(SCENARIOS, ALGORITHMS, RUNS, PROTOCOLS, SETTINGS, out, workers=1, resume=True, log=said.append)
+    sessions = json.loads((out / "batch.json").read_text())["sessions"]
+    assert [e["code"] for e in sessions] == [session["code"], "0123456789ab"]
+    assert any("recorded by other code" in line for line in said)
+    assert "with different code" in (out / "report.md").read_text()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import importlib
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 #: Public names and the module that owns each. They are imported on first use, so that a
 #: command that only flies does not pay for importing CasADi, and one that only plans does not

@@ -477,3 +477,11 @@ def test_a_trajectory_longer_than_flightcheck_flies_is_refused_before_it_flies(t
     assert code == 2 and "the smoothed trajectory (at [flight].cruise_speed 0.1 m/s): lasts" in err
     assert "flies at most 7200 s (2 h)" in err
     assert not (tmp_path / "out").exists()
+
+
+def test_the_version_every_report_records_is_the_installed_package_s():
+    from importlib.metadata import version
+
+    import flightcheck
+
+    assert flightcheck.__version__ == version("flightcheck")

@@ -776,7 +776,7 @@ GEOJSON_ALTITUDE_REFS = ("amsl", "relative", "terrain")
 
 
 def _swapped_hint(lat: float, lon: float, frame, terrain) -> str:
-    """``"; longitude and latitude swapped? …"`` when the point with the two swapped is on the DEM, else ""."""
+    """``"; swapped, it is on the DEM: …"`` when the point with latitude and longitude swapped is on the DEM, else ""."""
     if not (abs(lon) <= 90.0 and abs(lat) <= 180.0):
         return ""
     x, y = frame.to_xy(lon, lat)

@@ -14,6 +14,11 @@ def _box(rng, D):
     lower = -rng.uniform(1.0, 100.0, D)
     return lower, lower + rng.uniform(1.0, 300.0, D)
 
+def _population(rng, N, D):
+    """A box and ``N`` points drawn uniformly in it, shape (N, D): ``(lower, upper, X)``."""
+    lower, upper = _box(rng, D)
+    return lower, upper, lower + rng.random((N, D)) * (upper - lower)
+
 
 def _clip(X, lower, upper):
     return np.minimum(np.maximum(X, lower), upper)
@@ -30,8 +35,7 @@ def test_mean_is_numpys(seed):
 def test_explore_matches_eq11(seed):
     rng = np.random.default_rng(seed)
     N, D = 30, 12
-    lower, upper = _box(rng, D)
-    X = lower + rng.random((N, D)) * (upper - lower)
+    lower, upper, X = _population(rng, N, D)
     E = rng.uniform(-2.0, 2.0, N)
     x_prey, x_mean = X[0].copy(), X.mean(axis=0)
     i = np.flatnonzero(np.abs(E) >= 1.0)
@@ -47,8 +51,7 @@ def test_the_besiege_moves_match_eq9_to_eq20(seed):
     # the equation functions are what a reader edits: the compiled moves must be them
     rng = np.random.default_rng(seed)
     N, D = 80, 12
-    lower, upper = _box(rng, D)
-    X = lower + rng.random((N, D)) * (upper - lower)
+    lower, upper, X = _population(rng, N, D)
     target = lower + rng.random(D) * (upper - lower)
     frac = float(rng.uniform(0.3, 0.5))  # |E| up to 1.0-1.4: every strategy and some exploring
     draws = rng.random(3 * N)
@@ -73,8 +76,7 @@ def test_the_besiege_moves_match_eq9_to_eq20(seed):
 def test_levy_matches_eq17(seed):
     rng = np.random.default_rng(seed)
     N, D = 30, 12
-    lower, upper = _box(rng, D)
-    trial = lower + rng.random((N, D)) * (upper - lower)
+    lower, upper, trial = _population(rng, N, D)
     z_idx = np.flatnonzero(rng.random(N) < 0.4)
     expected = _clip(eq17_levy_jump(trial[z_idx], np.random.default_rng(7)), lower, upper)
     assert np.array_equal(_levy_trials(trial, z_idx, lower, upper, np.random.default_rng(7)), expected)
@@ -101,8 +103,7 @@ def test_schhos_compiled_sine_cosine_trials_match_eq25(seed):
 
     rng = np.random.default_rng(seed)
     N, D = 30, 12
-    lower, upper = _box(rng, D)
-    X = lower + rng.random((N, D)) * (upper - lower)
+    lower, upper, X = _population(rng, N, D)
     best = X[3].copy()
     amplitude = eq27_sca_amplitude(float(rng.random()))
     expected = _clip(eq25_sca_step(X, best, amplitude, np.random.default_rng(21)), lower, upper)

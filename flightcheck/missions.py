@@ -311,7 +311,7 @@ def _fly(items: list[_Item], home, frame, terrain, src: str, no_home: str = "the
     if home is not None:
         home_xy = frame.point_xy(home[0], home[1], f"{src}: {home[3]}")
     notes: list[str] = []
-    home_z = []  # the altitude the mission flies from, once worked out
+    home_z = None  # the altitude the mission flies from, once worked out
 
     def ground_at(x, y, what):
         if terrain is None:
@@ -333,14 +333,15 @@ def _fly(items: list[_Item], home, frame, terrain, src: str, no_home: str = "the
     def home_altitude():
         # the vehicle arms on the ground at home and measures "above home" from there: the file's
         # altitude is a ground station's guess (QGroundControl writes 0 when it plans offline)
-        if not home_z:
+        nonlocal home_z
+        if home_z is None:
             g = ground_at(home_xy[0], home_xy[1], f"{home[3]} ({home[0]:.7f}, {home[1]:.7f})")
-            home_z.append(home[2] if math.isnan(g) else g)
-            if abs(home[2] - home_z[0]) > HOME_OFF_GROUND:
+            home_z = home[2] if math.isnan(g) else g
+            if abs(home[2] - home_z) > HOME_OFF_GROUND:
                 notes.append(f"{home[3]} puts home at {home[2]:.1f} m AMSL, {abs(home[2] - g):.1f} m "
                              f"{'below' if home[2] < g else 'above'} the ground there ({g:.1f} m on the DEM): home "
                              f"is taken on the ground, where the vehicle arms, and the altitudes above home from it")
-        return home_z[0]
+        return home_z
 
     def add_home():
         z = home_altitude()

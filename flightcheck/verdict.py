@@ -440,6 +440,8 @@ def _zone_margin_along(zone, p: np.ndarray, terrain, entered: bool):
     lo, hi = np.minimum(p[:-1], p[1:]), np.maximum(p[:-1], p[1:])
     near = np.flatnonzero((hi[:, 0] >= ring[:, 0].min()) & (lo[:, 0] <= ring[:, 0].max())
                           & (hi[:, 1] >= ring[:, 1].min()) & (lo[:, 1] <= ring[:, 1].max()))
+    if near.size == 0:
+        return float(d[i]), i, None
     s = np.linspace(0.0, 1.0, ZONE_GRAZE_POINTS)
     dense = (p[near, None, :] + s[None, :, None] * (p[near + 1] - p[near])[:, None, :]).reshape(-1, 3)
     dd = zone_margin(zone, dense, terrain)

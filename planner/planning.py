@@ -266,8 +266,7 @@ def plan(
     planner.errors.InputError
         For an unknown algorithm or a bad option.
     """
-    check_algorithm(algorithm)
-    optimizers.check_seed(seed)
+    check_algorithm(algorithm)  # the seed is checked by plan_default and by minimize
     if iterations is None and max_nfev is None:
         iterations = DEFAULT_ITERATIONS
     if algorithm == DEFAULT:

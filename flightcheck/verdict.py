@@ -370,7 +370,7 @@ def flight_limits_table(scenario, flight: Flight, report: CheckReport, envelope:
                   f"at {format_point(report.min_clearance_position)}", report.min_clearance_position)]
     for k, th in enumerate(scenario.threats):
         # the margin exactly along the track, as the metrics give it; the closest sample says when
-        i = int(np.argmin(_threat_distance(th, p)))
+        i = int(np.argmin(th.distance(p)))
         margin = report.threat_margins[k]
         rows.append(Limit(f"threat T{k}", 0.0, margin, margin, "m", f"{th.describe()}; closest {when(i)}", at(i)))
     for k, zone in enumerate(getattr(scenario, "zones", ())):
@@ -455,14 +455,3 @@ def _zone_margin_along(zone, p: np.ndarray, terrain, entered: bool):
 def _limit_degrees(radians: float) -> float:
     """A limit given in degrees and kept in radians, back in degrees without the round trip's last bits (60, not 59.99999999999999)."""
     return round(math.degrees(radians), 9)
-
-
-def _threat_distance(threat, points: np.ndarray) -> np.ndarray:
-    """Distance of each point outside ``threat`` (negative inside), m: horizontal for a cylinder."""
-    c = np.asarray(threat.center, dtype=float)
-    if threat.shape == "cylinder":
-        d = np.hypot(points[:, 0] - c[0], points[:, 1] - c[1])
-    else:
-        d = np.linalg.norm(points - c, axis=1)
-        d = np.where(points[:, 2] >= c[2], d, np.inf)  # a dome has no inside below its base
-    return d - threat.radius

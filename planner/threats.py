@@ -63,6 +63,22 @@ class Threat:
         x, y, z = self.center
         return f"{self.shape} r={self.radius:g} m at ({x:.0f}, {y:.0f}, {z:.0f})"
 
+    def distance(self, points) -> np.ndarray:
+        """Distance of each point ``(..., 3)`` outside the zone (negative inside), m; shape ``(...)``.
+
+        Horizontal to a cylinder's wall. To a dome's surface at or above its base, and below the
+        base to the base disc (the dome's nearest part to a point under it), so a track that
+        passes beneath a raised dome has its true distance, not none.
+        """
+        p = np.asarray(points, dtype=float)
+        d = p - np.asarray(self.center)
+        horizontal = np.hypot(d[..., 0], d[..., 1])
+        if self.shape == "cylinder":
+            return horizontal - self.radius
+        above = np.linalg.norm(d, axis=-1) - self.radius
+        below = np.hypot(np.maximum(horizontal - self.radius, 0.0), -d[..., 2])
+        return np.where(d[..., 2] >= 0, above, below)
+
     def contains(self, points) -> np.ndarray:
         """True for points ``(..., 3)`` strictly inside the zone."""
         p = np.asarray(points, dtype=float)

@@ -58,8 +58,8 @@ def _legend_name(name: str) -> str:
     return {"flight": "flown", "trajectory": "smoothed", "plan": "planned"}.get(name, name)
 
 
-def closest_passes(scenario, track: np.ndarray) -> list[tuple[int, np.ndarray] | None]:
-    """Where ``track`` comes closest to each threat, as the verdict measures the distance.
+def closest_passes(scenario, track: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """Where ``track`` comes closest to each threat, measured as the verdict's limits table measures it.
 
     Parameters
     ----------
@@ -70,19 +70,13 @@ def closest_passes(scenario, track: np.ndarray) -> list[tuple[int, np.ndarray] |
     Returns
     -------
     list
-        Per threat, ``(index, position)`` of the closest sample: the 3-D distance to a dome's
-        centre over the samples at or above its base, the horizontal distance to a cylinder's
-        axis; None when no sample is above a dome's base.
+        Per threat, ``(index, position)`` of the sample nearest to it (:meth:`planner.Threat.distance`:
+        below a dome's base, the distance to its base disc).
     """
     out = []
     for th in scenario.threats:
-        c = np.asarray(th.center, dtype=float)
-        if th.shape == "cylinder":
-            d = np.hypot(track[:, 0] - c[0], track[:, 1] - c[1])
-        else:
-            d = np.where(track[:, 2] >= c[2], np.linalg.norm(track - c, axis=1), np.inf)
-        i = int(np.argmin(d))
-        out.append(None if not np.isfinite(d[i]) else (i, track[i]))
+        i = int(np.argmin(th.distance(track)))
+        out.append((i, track[i]))
     return out
 
 
@@ -160,18 +154,19 @@ def map_figure(scenario, tracks: dict[str, np.ndarray]):
         colour = F.threat_colour(k)
         if th.shape == "cylinder":
             text = f"T{k}: no-fly cylinder r = {th.radius:g} m at every altitude"
-        elif passed is None:
-            text = f"T{k}: dome r = {th.radius:g} m; the {_legend_name(main_name)} track stays below its base"
         else:
             p = passed[1]
             r = F.dome_radius_at(th, float(p[2]))
             if math.hypot(p[0] - th.center[0], p[1] - th.center[1]) < 1.5 * th.radius:
                 # only a pass near the dome is worth a mark: a far one would sit by another threat
-                gap = float(np.linalg.norm(p - np.asarray(th.center, dtype=float))) - th.radius
+                gap = float(th.distance(p))
                 ax.plot(p[0], p[1], marker="x", color=colour, ms=7, mew=1.6, zorder=6)
                 ax.annotate(f"{gap:.1f} m", p[:2], xytext=(5, 5), textcoords="offset points", fontsize=8,
                             color=colour, fontweight="bold", zorder=6)
-            if r > 0:
+            if p[2] < th.center[2]:
+                text = (f"T{k}: dome r = {th.radius:g} m on a base at z = {th.center[2]:.0f} m; the "
+                        f"{_legend_name(main_name)} track passes closest below its base")
+            elif r > 0:
                 ax.add_patch(Circle(th.center[:2], r, fill=False, ls=(0, (4, 2)), lw=1.4, color=colour, zorder=4))
                 text = (f"T{k}: dome r = {th.radius:g} m on the ground, {r:.0f} m at z = {p[2]:.0f} m "
                         f"where the {_legend_name(main_name)} track passes closest")

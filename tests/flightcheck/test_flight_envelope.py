@@ -11,6 +11,7 @@ from flightcheck.limits import FlightLimits
 from flightcheck.verdict import envelope_check
 from planner import Scenario
 from planner.errors import InputError
+from planner.threats import Threat
 from tests.flightcheck.helpers import flat_world
 
 pytestmark = pytest.mark.jsbsim
@@ -95,6 +96,16 @@ def test_the_limits_table_names_every_constraint():
     assert min(rows[f"threat T{k}"].worst for k in range(4)) == verdict.metrics["min_threat_margin_m"]
     # limits as the scenario and the envelope give them, not their round trip through radians
     assert (rows["max_climb"].limit, rows["max_turn"].limit, rows["tilt"].limit) == (45.0, 60.0, 35.0)
+
+
+def test_the_limits_table_places_a_pass_under_a_raised_dome_where_the_margin_is_measured():
+    # a dome on a base at z = 100, its centre 140 m off a level track at z = 50 half-way along:
+    # the nearest the track comes is at t = 10 s, 40 m out from the base disc's rim and 50 m under it
+    sc = flat_world(threats=[Threat((500.0, 640.0, 100.0), 100.0)])
+    t, p, v = straight(sc, 40.0)
+    row = {r.constraint: r for r in verify(sc, logged(t, p, v)).limits}["threat T0"]
+    assert row.margin == pytest.approx(np.hypot(40.0, 50.0))
+    assert "closest t = 10.0 s at (500.0, 500.0, 50.0)" in row.where
 
 
 @pytest.mark.slow

@@ -190,6 +190,17 @@ def test_a_dome_is_drawn_at_the_altitude_the_track_passes_it():
     assert ax.get_legend() is not None and ax.get_legend().get_bbox_to_anchor().x0 > ax.bbox.x1 - 1
 
 
+def test_a_pass_under_a_raised_dome_is_marked_with_its_distance_to_the_base():
+    dome = Threat((500.0, 640.0, 100.0), 100.0)
+    sc = flat_world(threats=(dome,))
+    track = np.column_stack([np.linspace(100, 900, 401), np.full(401, 500.0), np.full(401, 50.0)])
+    fig = check.map_figure(sc, {"flight": track})
+    legend = " ".join(t.get_text() for t in fig.legends[0].get_texts())
+    assert "passes closest below its base" in " ".join(legend.split())
+    marks = [t.get_text() for t in fig.axes[0].texts if t.get_text().endswith(" m")]
+    assert f"{math.hypot(40.0, 50.0):.1f} m" in marks
+
+
 def test_the_envelope_and_battery_figures_draw_each_limit(scenario):
     limits = FlightLimits.of(scenario)
     env = limits.aircraft

@@ -147,6 +147,28 @@ def test_threat_margin_below_a_raised_dome_is_the_distance_to_its_base(path, mar
     assert check_track(sc, track, np.arange(len(track)) * 50.0).threat_margins[0] == pytest.approx(margin, abs=1e-9)
 
 
+@pytest.mark.parametrize("point, distance", [
+    ((500.0, 500.0, 150.0), -50.0),  # inside, 50 m from the centre
+    ((500.0, 500.0, 230.0), 30.0),  # above the top
+    ((500.0, 500.0, 60.0), 40.0),  # under the base, inside its rim: straight up to the disc
+    ((500.0, 640.0, 70.0), 50.0),  # under and outside: to the rim, 40 m across and 30 m up
+    ((500.0, 640.0, 100.0), 40.0),  # on the base plane
+])
+def test_threat_distance_below_a_raised_dome_is_the_distance_to_its_base(point, distance):
+    assert Threat((500.0, 500.0, 100.0), 100.0).distance(point) == pytest.approx(distance)
+
+
+def test_threat_distance_agrees_with_the_exact_margin_on_a_dense_track():
+    sc = make_world([Threat((500.0, 500.0, 100.0), 100.0), Threat((200.0, 200.0, 0.0), 50.0, 1.0, "cylinder")],
+                    min_segment=0.0)
+    path = np.array([[300.0, 640.0, 70.0], [520.0, 600.0, 140.0], [700.0, 300.0, 60.0]])
+    s = np.linspace(0.0, 1.0, 20001)[:, None]
+    dense = np.concatenate([a + s * (b - a) for a, b in zip(path[:-1], path[1:])])
+    margins = check(sc, path).threat_margins
+    for th, margin in zip(sc.threats, margins):
+        assert th.distance(dense).min() == pytest.approx(margin, abs=1e-3)
+
+
 def test_segment_rising_through_a_raised_hemisphere_base_is_cut_at_the_base():
     sc = make_world([Threat((500.0, 500.0, 100.0), 100.0)])
     # from (500, 500, 50) straight up to (500, 500, 150): the part above z = 100 reaches the centre

@@ -46,6 +46,15 @@ class Envelope:
     battery_reserve: float = 0.2
     max_saturation_s: float = 1.0
 
+    @property
+    def reserve_wh(self) -> float:
+        """Energy kept in the pack for landing, Wh."""
+        return self.battery_reserve * self.battery_wh
+
+    def energy_needed_wh(self, flown_wh: float) -> float:
+        """Energy a pack must hold for a flight that used ``flown_wh``: that plus :attr:`reserve_wh`, Wh."""
+        return flown_wh + self.reserve_wh
+
     def with_cruise_speed(self, cruise_speed: float | None) -> Envelope:
         """The envelope with ``max_speed`` lowered to ``cruise_speed`` (never raised)."""
         if cruise_speed is None or cruise_speed >= self.max_speed:

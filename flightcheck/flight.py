@@ -129,6 +129,12 @@ class Flight:
         return float(np.sum(0.5 * (self.power[1:] + self.power[:-1]) * np.diff(self.t)) / 3600.0)
 
     @property
+    def energy_used_wh(self) -> np.ndarray:
+        """Electrical energy used since the first sample, at each sample, Wh, shape (k,) (the running :attr:`energy_wh`)."""
+        steps = 0.5 * (self.power[1:] + self.power[:-1]) * np.diff(self.t)
+        return np.concatenate([[0.0], np.cumsum(steps)]) / 3600.0
+
+    @property
     def duration(self) -> float:
         """Flight time, s."""
         return float(self.t[-1] - self.t[0]) if len(self.t) else 0.0

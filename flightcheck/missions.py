@@ -1249,10 +1249,23 @@ def write_path(path: str | os.PathLike, points_xyz, frame, terrain, **options) -
 
 
 def write_path_for_scenario(path: str | os.PathLike, points_xyz, scenario, **options) -> Path:
-    """:func:`write_path` with the scenario's frame and terrain; a ``.plan`` also gets its zones
-    (exclusion polygons) and cylinder threats (exclusion circles) as the geofence."""
-    if Path(path).suffix.lower() == ".plan":
-        options.setdefault("zones", tuple(getattr(scenario, "zones", ())))
+    """:func:`write_path` with the scenario's frame and terrain, as ``flightcheck export`` writes it.
+
+    A ``.plan`` or ``.waypoints`` mission sets the speed the scenario is judged at
+    (``DO_CHANGE_SPEED``); a ``.plan`` also carries the scenario's cruise speed, its zones that
+    a fence can hold for this path (:func:`fence_zones`) as exclusion polygons and its cylinder
+    threats as exclusion circles. Options given win.
+    """
+    from flightcheck.limits import FlightLimits
+
+    suffix = Path(path).suffix.lower()
+    if suffix in (".plan", ".waypoints") and "speed" not in options:
+        options["speed"] = FlightLimits.of(scenario).cruise_speed
+    if suffix == ".plan":
+        if "cruise_speed" not in options:
+            options["cruise_speed"] = scenario.flight.cruise_speed
+        if "zones" not in options:
+            options["zones"] = fence_zones(points_xyz, tuple(getattr(scenario, "zones", ())), scenario)[0]
         options.setdefault("circles", tuple(t for t in getattr(scenario, "threats", ()) if t.shape == "cylinder"))
     return write_path(path, points_xyz, scenario.frame, scenario.terrain, **options)
 

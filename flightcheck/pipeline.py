@@ -38,9 +38,11 @@ class CheckResult:
         The final verdict: the flight's when there was one, else the last stage's; infeasible
         as well, with their violations first, when an earlier stage was (:func:`_final_verdict`).
     stage_verdicts : dict
-        ``{"plan": Verdict, "trajectory": Verdict, "flight": Verdict}`` for the stages reached.
+        ``{"plan": Verdict, "trajectory": Verdict, "flight": Verdict}`` for the stages reached
+        (``{"track": Verdict}`` for a track judged as given).
     timings : dict
-        Wall time of each stage, s (``plan_s``, ``smooth_s``, ``fly_s``).
+        Wall time of each stage, s (``plan_s``, ``smooth_s``, ``fly_s``; ``check_s`` for a
+        track judged as given).
     seeds : RunSeeds or None
         The planner seed and the wind and gust seed sequences the run used.
     wind : tuple of 3 floats or None

@@ -23,7 +23,7 @@ class Stage:
     Attributes
     ----------
     name : str
-        ``plan``, ``trajectory`` or ``flight``.
+        ``plan``, ``trajectory`` or ``flight``; ``track`` for a log or path judged as given.
     output : PlanResult, SmoothResult or Flight
     verdict : Verdict or None
         None when the stage produced nothing to judge (a smoother that found no trajectory).

@@ -21,7 +21,8 @@ class Verdict:
     ----------
     feasible : bool
     stage : str
-        ``"plan"``, ``"trajectory"`` or ``"flight"``.
+        ``"plan"``, ``"trajectory"`` or ``"flight"``; ``"track"`` for positions judged as given
+        (a CSV track or a mission's path, :func:`verify_track`).
     violations : tuple of Violation
         Each with its constraint, where and by how much; a flight adds ``goal`` (not reached)
         and ``crash`` / ``diverged`` when it ended that way.
@@ -292,7 +293,7 @@ def envelope_check(flight: Flight, env) -> EnvelopeCheck:
     dt = np.diff(t, append=t[-1])
     saturated = (flight.motors >= SATURATED_COMMAND).any(axis=1)
     longest, start = _longest_run(saturated, t)
-    needed = flight.energy_wh + env.battery_reserve * env.battery_wh
+    needed = env.energy_needed_wh(flight.energy_wh)
     out = []
     i = int(np.argmax(speed))
     if speed[i] > env.max_speed:

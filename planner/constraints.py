@@ -1017,11 +1017,15 @@ class Violation:
     Attributes
     ----------
     constraint : str
-        One of :data:`CONSTRAINTS`.
+        One of :data:`CONSTRAINTS` from the checks of this module. A flight's verdict adds
+        ``crash`` / ``diverged`` and ``goal`` (m), ``speed`` (m/s), ``tilt`` (deg),
+        ``saturation`` (s) and ``energy`` (Wh); a run's verdict adds ``smoothing`` (no
+        trajectory) and ``wind`` (draws of a wind study that failed).
     amount : float
-        By how much, in ``unit`` (always > 0).
+        By how much, in ``unit``: > 0 for a breach of a limit; 0 for an outcome with no amount
+        (``crash``, ``diverged``, ``smoothing``).
     unit : str
-        ``"m"`` or ``"deg"``.
+        ``"m"`` or ``"deg"`` for the checks of this module; see ``constraint`` for the others.
     segment : int or None
         Segment index (0 = start to first waypoint); for the checks of a vertex (``max_turn``,
         ``ceiling``, ``map``) the vertex index (0 = start), or for a track the sample's; None for

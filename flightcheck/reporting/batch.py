@@ -409,7 +409,7 @@ def flown_limits_rows(scenario, cells: dict, algorithms, protocols) -> tuple[lis
             lo, hi = wilson_interval(passed, len(flights))
             clearance = _least(r.flight_min_clearance for r in flights)
             energy = _most(r.energy_wh for r in flights)
-            needed = None if energy is None else energy + env.battery_reserve * env.battery_wh
+            needed = None if energy is None else env.energy_needed_wh(energy)
             reasons = Counter(r.flight_violation or r.trajectory_violation or r.violation or "failed"
                               for r in flights if not r.passed)
             common = "" if not reasons else "%s (%d)" % reasons.most_common(1)[0]

@@ -396,9 +396,9 @@ def battery_figure(flight, envelope):
     matplotlib.figure.Figure
     """
     t = flight.t
-    used = np.concatenate([[0.0], np.cumsum(0.5 * (flight.power[1:] + flight.power[:-1]) * np.diff(t))]) / 3600.0
+    used = flight.energy_used_wh
     left = envelope.battery_wh - used
-    reserve = envelope.battery_reserve * envelope.battery_wh
+    reserve = envelope.reserve_wh
     fig = F.new_figure((10.5, 3.4), layout="constrained")
     ax = fig.subplots()
     ax.plot(t, left, color=F.COLOURS["flight"], lw=1.5, label="battery remaining")

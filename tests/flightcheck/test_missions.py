@@ -13,6 +13,7 @@ from pyproj import Geod
 from flightcheck.missions import (
     INCLUSION_CIRCLE_VERTICES,
     Mission,
+    fence_zones,
     mission_for_scenario,
     read_geojson_path,
     read_mission,
@@ -221,17 +222,35 @@ def test_write_path_dispatches_on_the_suffix(tmp_path):
     one_line(e)
 
 
-def test_scenario_convenience_reads_only_frame_terrain_zones_threats(tmp_path):
+def test_scenario_convenience_given_the_speeds_reads_only_frame_terrain_zones_threats(tmp_path):
     terrain = bumpy_terrain()
     P = path_over(terrain)
     zone = Zone((np.array([[X0, Y0], [X0 + 100, Y0], [X0 + 100, Y0 + 80]]),), name="z")
     threats = (Threat((X0, Y0 - 400.0, 0.0), 90.0, shape="cylinder"), Threat((X0, Y0, 400.0), 50.0))
     scenario = SimpleNamespace(frame=FRAME, terrain=terrain, zones=(zone,), threats=threats)
-    m = mission_for_scenario(write_path_for_scenario(tmp_path / "s.plan", P, scenario), scenario)
+    written = write_path_for_scenario(tmp_path / "s.plan", P, scenario, speed=None, cruise_speed=15.0)
+    m = mission_for_scenario(written, scenario)
     np.testing.assert_allclose(m.points, P, atol=0.01)
     assert len(m.zones) == 1 and len(m.circles) == 1  # the hemisphere is a radar cost, not a fence
     assert m.circles[0].radius == pytest.approx(90.0, abs=1e-3)
     assert same_ring(m.zones[0].exterior, zone.exterior)  # written clockwise: maybe reversed
+
+
+def test_a_mission_written_for_a_scenario_carries_its_speeds_and_the_fence_export_writes(tmp_path):
+    from flightcheck.limits import FlightLimits
+    from planner import Scenario
+
+    scenario = Scenario.load("jacksboro")
+    P = np.array([scenario.start, 0.5 * (scenario.start + scenario.goal) + [0.0, 0.0, 300.0], scenario.goal])
+    judged = FlightLimits.of(scenario).cruise_speed
+    plan = json.loads(write_path_for_scenario(tmp_path / "s.plan", P, scenario).read_text())
+    assert plan["mission"]["cruiseSpeed"] == scenario.flight.cruise_speed  # not QGroundControl's 15 m/s
+    speeds = [i["params"][1] for i in plan["mission"]["items"] if i["command"] == 178]
+    assert speeds == [judged]
+    kept, _ = fence_zones(P, scenario.zones, scenario)
+    assert len(plan["geoFence"]["polygons"]) == len(kept)
+    rows = write_path_for_scenario(tmp_path / "s.waypoints", P, scenario).read_text().splitlines()
+    assert [float(r.split("\t")[5]) for r in rows[1:] if r.split("\t")[3] == "178"] == [judged]
 
 
 # --- frames and commands ---------------------------------------------------------------------------

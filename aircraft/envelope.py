@@ -83,6 +83,6 @@ def envelope(name: str = "quadx") -> Envelope:
         max_descent_rate=float(d["max_descent_rate"]),
         max_yaw_rate=math.radians(d["max_yaw_rate_deg"]),
         battery_wh=float(d["battery_wh"]),
-        battery_reserve=float(d.get("battery_reserve", 0.2)),
-        max_saturation_s=float(d.get("max_saturation_s", 1.0)),
+        battery_reserve=float(d.get("battery_reserve", Envelope.battery_reserve)),
+        max_saturation_s=float(d.get("max_saturation_s", Envelope.max_saturation_s)),
     )

@@ -30,6 +30,23 @@ MAX_PEAKS_POINTS = 10_000_000
 TURBULENCE = ("none", "light", "moderate", "severe")
 #: What a height given with ``lat_lon_alt`` (or ``position``) is above: the datum or the terrain there.
 ALTITUDE_REFS = ("amsl", "agl")
+#: ``[cost].weights``: ``ω`` of the length, height and threat terms.
+DEFAULT_WEIGHTS = (0.5, 0.3, 0.2)
+#: Most free waypoints, and most samples per segment, a scenario may ask for.
+MAX_PLANNING_COUNT = 1000
+
+
+def _on_the_globe(lat: float, lon: float) -> bool:
+    """Whether ``(lat, lon)``, deg, is a position JSBSim can start at (not a pole)."""
+    return -90 < lat < 90 and -180 <= lon <= 180
+
+
+def _finite_numbers(values, n: int) -> bool:
+    """Whether ``values`` is ``n`` finite real numbers."""
+    try:
+        return len(values) == n and all(finite_real(v) is not None for v in values)
+    except TypeError:
+        return False
 
 
 @dataclass(frozen=True)
@@ -75,6 +92,15 @@ class Planning:
     encoding: str = "line"
     samples: int = 10
 
+    def __post_init__(self) -> None:
+        # the scenario file's checks, for settings built in code
+        for name, lo in (("waypoints", 1), ("samples", 2)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= MAX_PLANNING_COUNT:
+                raise InputError(f"Planning.{name} must be an integer in [{lo}, {MAX_PLANNING_COUNT}], got {v!r}")
+        if self.encoding not in ENCODINGS:
+            raise InputError(f"Planning.encoding must be one of {', '.join(ENCODINGS)}, got {self.encoding!r}")
+
 
 @dataclass(frozen=True)
 class FlightSettings:
@@ -92,6 +118,26 @@ class FlightSettings:
     geodetic_origin: tuple[float, float] = (47.0, 8.0)
     battery_wh: float | None = None
     battery_reserve: float | None = None
+
+    def __post_init__(self) -> None:
+        # the scenario file's checks, for settings built in code
+        speed = finite_real(self.cruise_speed)
+        if speed is None or not speed > 0:
+            raise InputError(f"FlightSettings.cruise_speed must be a finite speed above 0 m/s, got {self.cruise_speed!r}")
+        if not _finite_numbers(self.wind, 3) or not all(abs(c) <= MAX_WIND for c in self.wind):
+            raise InputError(f"FlightSettings.wind must be three components E, N, U in m/s within +-{MAX_WIND:g}, "
+                             f"got {self.wind!r}")
+        if self.turbulence not in TURBULENCE:
+            raise InputError(f"FlightSettings.turbulence must be one of {', '.join(TURBULENCE)}, got {self.turbulence!r}")
+        if not _finite_numbers(self.geodetic_origin, 2) or not _on_the_globe(*self.geodetic_origin):
+            raise InputError(f"FlightSettings.geodetic_origin must be (latitude in (-90, 90), longitude in "
+                             f"[-180, 180]) degrees, got {self.geodetic_origin!r}")
+        if self.battery_wh is not None and not (finite_real(self.battery_wh) or 0) > 0:
+            raise InputError(f"FlightSettings.battery_wh must be None or a finite energy above 0 Wh, got {self.battery_wh!r}")
+        reserve = None if self.battery_reserve is None else finite_real(self.battery_reserve)
+        if self.battery_reserve is not None and (reserve is None or not 0 <= reserve < 1):
+            raise InputError(f"FlightSettings.battery_reserve must be None or a fraction in [0, 1), got "
+                             f"{self.battery_reserve!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -132,7 +178,7 @@ class Scenario:
     goal: np.ndarray | None
     threats: tuple[Threat, ...]
     limits: Limits
-    weights: np.ndarray = field(default_factory=lambda: np.array([0.5, 0.3, 0.2]))
+    weights: np.ndarray = field(default_factory=lambda: np.array(DEFAULT_WEIGHTS))
     planning: Planning = Planning()
     flight: FlightSettings = FlightSettings()
     description: str = ""
@@ -430,41 +476,43 @@ def _from_dict(doc: dict, source: str, base_dir: Path, endpoints: bool = True) -
 
     ct = r.table(doc, "cost", "cost", required=False)
     r.closed(ct, "[cost].", {"weights"})
-    weights = r.vector(ct, "weights", "[cost].weights", 3, default=(0.5, 0.3, 0.2))
+    weights = r.vector(ct, "weights", "[cost].weights", 3, default=DEFAULT_WEIGHTS)
     if min(weights) < 0 or sum(weights) <= 0:
         raise r.fail("[cost].weights", "must be non-negative with a positive sum", list(weights))
 
     pt = r.table(doc, "planning", "planning", required=False)
     r.closed(pt, "[planning].", {"waypoints", "encoding", "samples"})
     planning = Planning(
-        waypoints=r.integer(pt, "waypoints", "[planning].waypoints", 10),
-        encoding=r.choice(pt, "encoding", "[planning].encoding", ENCODINGS, "line"),
-        samples=r.integer(pt, "samples", "[planning].samples", 10, lo=2),
+        waypoints=r.integer(pt, "waypoints", "[planning].waypoints", Planning.waypoints, hi=MAX_PLANNING_COUNT),
+        encoding=r.choice(pt, "encoding", "[planning].encoding", ENCODINGS, Planning.encoding),
+        samples=r.integer(pt, "samples", "[planning].samples", Planning.samples, lo=2, hi=MAX_PLANNING_COUNT),
     )
 
     ft = r.table(doc, "flight", "flight", required=False)
     r.closed(ft, "[flight].", {"aircraft", "cruise_speed", "wind", "turbulence", "geodetic_origin", "battery_wh",
                                "battery_reserve"})
+    wind = r.vector(ft, "wind", "[flight].wind", 3, default=FlightSettings.wind)
+    if not all(abs(c) <= MAX_WIND for c in wind):
+        raise r.fail("[flight].wind", f"must be three components E, N, U in m/s within +-{MAX_WIND:g}", list(wind))
+    origin = r.vector(ft, "geodetic_origin", "[flight].geodetic_origin", 2, default=FlightSettings.geodetic_origin)
+    if frame is not None and "geodetic_origin" in ft:
+        raise r.fail("[flight].geodetic_origin", "is for a map without a geo frame: this map's frame places JSBSim "
+                     "at the start's own latitude and longitude; remove the key", list(origin))
+    if not _on_the_globe(*origin):
+        raise r.fail("[flight].geodetic_origin", "must be [latitude in (-90, 90), longitude in [-180, 180]] degrees",
+                     list(origin))
     flight = FlightSettings(
-        aircraft=r.string(ft, "aircraft", "[flight].aircraft", default="quadx"),
-        cruise_speed=r.number(ft, "cruise_speed", "[flight].cruise_speed", default=10.0, lo=0, lo_open=True),
-        wind=r.vector(ft, "wind", "[flight].wind", 3, default=(0.0, 0.0, 0.0)),
-        turbulence=r.choice(ft, "turbulence", "[flight].turbulence", TURBULENCE, "none"),
-        geodetic_origin=r.vector(ft, "geodetic_origin", "[flight].geodetic_origin", 2, default=(47.0, 8.0)),
+        aircraft=r.string(ft, "aircraft", "[flight].aircraft", default=FlightSettings.aircraft),
+        cruise_speed=r.number(ft, "cruise_speed", "[flight].cruise_speed", default=FlightSettings.cruise_speed, lo=0,
+                              lo_open=True),
+        wind=wind,
+        turbulence=r.choice(ft, "turbulence", "[flight].turbulence", TURBULENCE, FlightSettings.turbulence),
+        geodetic_origin=origin,
         battery_wh=(r.number(ft, "battery_wh", "[flight].battery_wh", lo=0, lo_open=True)
                     if "battery_wh" in ft else None),
         battery_reserve=(r.number(ft, "battery_reserve", "[flight].battery_reserve", lo=0, hi=1, hi_open=True)
                          if "battery_reserve" in ft else None),
     )
-    if frame is not None and "geodetic_origin" in ft:
-        raise r.fail("[flight].geodetic_origin", "is for a map without a geo frame: this map's frame places JSBSim "
-                     "at the start's own latitude and longitude; remove the key", list(flight.geodetic_origin))
-    if not all(abs(c) <= MAX_WIND for c in flight.wind):
-        raise r.fail("[flight].wind", f"must be three components E, N, U in m/s within +-{MAX_WIND:g}",
-                     list(flight.wind))
-    lat, lon = flight.geodetic_origin
-    if not (-90 < lat < 90 and -180 <= lon <= 180):
-        raise r.fail("[flight].geodetic_origin", "must be [latitude in (-90, 90), longitude in [-180, 180]] degrees", [lat, lon])
 
     return Scenario(
         name=name,

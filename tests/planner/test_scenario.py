@@ -387,6 +387,44 @@ def test_flight_is_the_deprecated_name_of_flight_settings():
     assert isinstance(Scenario.load("paper-case1").flight, scenario.FlightSettings)
 
 
+@pytest.mark.parametrize("build, message", [
+    (lambda: ("Planning", dict(waypoints=0)), r"Planning.waypoints must be an integer in \[1, 1000\], got 0"),
+    (lambda: ("Planning", dict(samples=1)), r"Planning.samples must be an integer in \[2, 1000\], got 1"),
+    (lambda: ("Planning", dict(waypoints=10.0)), r"Planning.waypoints must be an integer"),
+    (lambda: ("Planning", dict(encoding="polar")), r"Planning.encoding must be one of cartesian, line, spherical"),
+    (lambda: ("FlightSettings", dict(cruise_speed=0.0)), r"FlightSettings.cruise_speed must be a finite speed above 0"),
+    (lambda: ("FlightSettings", dict(cruise_speed=math.inf)), r"FlightSettings.cruise_speed must be a finite speed"),
+    (lambda: ("FlightSettings", dict(wind=(0.0, 200.0, 0.0))), r"FlightSettings.wind must be three components"),
+    (lambda: ("FlightSettings", dict(wind=(0.0, 1.0))), r"FlightSettings.wind must be three components"),
+    (lambda: ("FlightSettings", dict(turbulence="gale")), r"FlightSettings.turbulence must be one of none, light"),
+    (lambda: ("FlightSettings", dict(geodetic_origin=(90.0, 8.0))), r"FlightSettings.geodetic_origin must be"),
+    (lambda: ("FlightSettings", dict(battery_wh=-5.0)), r"FlightSettings.battery_wh must be None or a finite energy"),
+    (lambda: ("FlightSettings", dict(battery_reserve=1.0)), r"FlightSettings.battery_reserve must be None or a fraction"),
+])
+def test_settings_built_in_code_get_the_files_checks(build, message):
+    from planner import scenario as module
+
+    cls, kwargs = build()
+    with pytest.raises(InputError, match=message):
+        getattr(module, cls)(**kwargs)
+
+
+def test_the_file_reader_and_the_settings_share_their_defaults(tmp_path):
+    import tomllib
+    from importlib import resources
+
+    from planner.scenario import FlightSettings, Planning
+
+    doc = tomllib.loads(resources.files("planner.cases").joinpath("paper-case1.toml").read_text())
+    lines = [f"[{table}]\n" + "".join(f"{k} = {v!r}\n".replace("'", '"') for k, v in doc[table].items())
+             for table in ("limits", "start", "goal")]
+    (tmp_path / "bare.toml").write_text('name = "bare"\n[terrain]\ntype = "peaks"\nsize = [1500.0, 1000.0]\n'
+                                        "resolution = 10.0\n" + "".join(lines))
+    bare = Scenario.load(tmp_path / "bare.toml")
+    assert bare.planning == Planning() and bare.flight == FlightSettings()
+    assert bare.weights.tolist() == Scenario(bare.name, bare.terrain, bare.start, bare.goal, (), bare.limits).weights.tolist()
+
+
 def test_a_scenario_built_in_code_gets_the_files_checks():
     from planner.scenario import Limits
     from planner.threats import Threat

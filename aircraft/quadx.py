@@ -67,8 +67,6 @@ SLUG_FT3 = 515.378818
 MAX_THRUST_PER_MOTOR_N = 10.41
 MAX_THRUST_N = 4 * MAX_THRUST_PER_MOTOR_N
 MASS_KG = 2.0
-#: Nominal voltage of the 4S pack, V (the motor model's supply; electrical power is computed in aircraft/power.py).
-PACK_VOLTAGE_V = 14.8
 
 #: Collective that holds hover 10 m above sea level (ISA, air density ``HOVER_RHO`` kg/m^3),
 #: found by closed loop (not trim: JSBSim's trim fails for rotorcraft) and re-measured by

@@ -26,7 +26,9 @@ import numpy as np
 from planner._jit_cache import kernel
 from planner.terrain import bilinear
 
-G = 9.80665  # m/s², standard gravity
+#: Standard gravity, m/s², for the smoother's tilt cone too: here, because the control kernels
+#: compile it in and a kernel's constants must be in the sources its cache is keyed on.
+G = 9.80665
 
 
 @dataclass(frozen=True)

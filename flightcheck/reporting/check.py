@@ -32,7 +32,6 @@ TRACK_STYLES = {"plan": dict(color=F.COLOURS["plan"], ls="--", lw=1.0),
 #: How every limit is drawn: the ceiling, the clearance floor and each envelope bound.
 LIMIT_STYLE = dict(color=F.COLOURS["limit"], ls="--", lw=1.1)
 
-_G = 9.80665
 #: Legend to the right of an axes, outside it, so that no curve or label is covered.
 _RIGHT = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
 

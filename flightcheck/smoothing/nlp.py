@@ -63,13 +63,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flightcheck.control import G
 from flightcheck.smoothing.results import Margins
 from flightcheck.smoothing.surrogate import TerrainSurrogate
 from flightcheck.trajectory import Trajectory, time_grid
 
 __all__ = ["initial_guess", "sample"]
 
-G = 9.80665  #: m/s²
 
 #: Objective weights (see the module docstring). Units: s per (m/s³)² s, s per m².
 W_JERK = 0.02

@@ -74,7 +74,7 @@ class _Solve:
     duration: float  # T, s; nan without a trajectory
 
 
-def _solve(setup: _Setup, n: int, margins: Margins, all_threats: bool, remaining: float,
+def _solve(setup: _Setup, n: int, margins: Margins, dense_geometry: bool, remaining: float,
            warm: Trajectory | None) -> _Solve:
     """Build the NLP on ``n`` intervals, solve it from ``warm`` (or the guess), sample at ``dt`` and check.
 
@@ -86,7 +86,7 @@ def _solve(setup: _Setup, n: int, margins: Margins, all_threats: bool, remaining
     ref = initial_guess(setup.waypoints, speed, accel, n)
     wall = min(float(setup.ipopt_options.get("max_wall_time", 20.0)), max(remaining, 1.0))
     prob = _build(setup.scenario, setup.planned, setup.surrogate, ref, setup.start, setup.goal, margins, setup.dt,
-                  all_threats, {**setup.ipopt_options, "max_wall_time": wall})
+                  dense_geometry, {**setup.ipopt_options, "max_wall_time": wall})
     x0 = _start_point(prob, ref, warm)
     t0 = time.perf_counter()
     sol = prob.solver(x0=x0, lbx=prob.lbx, ubx=prob.ubx, lbg=prob.lbg, ubg=prob.ubg)
@@ -124,20 +124,20 @@ def _repair_margins(m: Margins, report, scenario=None, points: np.ndarray | None
     (Margins, bool)
     """
     changes: dict = {}
-    all_threats = False
+    dense_geometry = False
     for kind in {v.constraint for v in report.violations}:
         worst = max(v.amount for v in report.violations if v.constraint == kind)
         if kind == "clearance":
             changes["clearance"] = m.clearance + worst + 2.0
-            all_threats = True
+            dense_geometry = True
         elif kind == "threat":
             changes["threat"] = m.threat + worst + 2.0
-            all_threats = True
+            dense_geometry = True
         elif kind == "zone":
             # grown by the depth reached, as a threat's is: the length inside can be far more than
             # the margin that keeps the track out (a corner clipped for 30 m may be 1 m deep)
             changes["zone"] = m.zone + _zone_depth(scenario, points) + 2.0
-            all_threats = True
+            dense_geometry = True
         elif kind == "ceiling":
             changes["ceiling"] = m.ceiling + worst + 1.0
         elif kind == "map":
@@ -146,7 +146,7 @@ def _repair_margins(m: Margins, report, scenario=None, points: np.ndarray | None
             changes["turn"] = m.turn * 0.8
         elif kind == "max_climb":
             changes["climb"] = m.climb * 0.85
-    return replace(m, **changes), all_threats
+    return replace(m, **changes), dense_geometry
 
 
 def _zone_depth(scenario, points: np.ndarray | None) -> float:
@@ -280,14 +280,14 @@ def smooth(
 
     setup = _Setup(scenario, limits.planned, terrain_surrogate(scenario.terrain, W), W, dt, dict(ipopt_options or {}))
     m = margins or Margins()
-    all_threats = failed_once = False
+    dense_geometry = failed_once = False
     warm = None  # the last trajectory, to warm-start a repair
     solves: list[_Solve] = []
     for attempt in range(max_repairs + 1):
         remaining = time_limit - (time.perf_counter() - t_start)
         if attempt and remaining <= 0:
             break
-        s = _solve(setup, n, m, all_threats, remaining, warm)
+        s = _solve(setup, n, m, dense_geometry, remaining, warm)
         solves.append(s)
         if s.trajectory is None:
             if s.attempt.ipopt_status in _HOPELESS or failed_once:
@@ -297,7 +297,7 @@ def smooth(
             break
         else:
             warm = s.trajectory
-            m, need_all = _repair_margins(m, s.report, setup.scenario, s.trajectory.p)
-            all_threats = all_threats or need_all
+            m, need_dense = _repair_margins(m, s.report, setup.scenario, s.trajectory.p)
+            dense_geometry = dense_geometry or need_dense
         n = _finer(n)
     return _result(solves, t_start)

@@ -334,7 +334,7 @@ def _envelope_rows(rows: _Rows, k: _Knots, planned, caps: _Caps, lim, margins: M
 
 
 def _geometry_rows(rows: _Rows, k: _Knots, scenario, surrogate: TerrainSurrogate, ref: _Guess, margins: Margins,
-                   all_threats: bool) -> None:
+                   dense_geometry: bool) -> None:
     """Track length, ground clearance and threats (ceiling and map box are bounds, see :func:`_bounds`)."""
     import casadi as ca
 
@@ -346,17 +346,17 @@ def _geometry_rows(rows: _Rows, k: _Knots, scenario, surrogate: TerrainSurrogate
     Q = ca.horzcat(k.Pi, k.Pm)  # constrained points: interior knots, then midpoints
     # ground clearance at the knots; the midpoints too once a check has found a dip between
     # knots (each B-spline point costs the Hessian a function evaluation, the solve's largest part)
-    ground_points = Q if all_threats else k.Pi
+    ground_points = Q if dense_geometry else k.Pi
     terrain = surrogate.function.map(ground_points.shape[1])
     rows.add(ground_points[2, :] - terrain(ground_points[0:2, :]), scenario.limits.min_clearance + margins.clearance,
              np.inf)
 
     qref = np.concatenate([ref.p[1:-1], 0.5 * (ref.p[:-1] + ref.p[1:])], axis=0)  # Q's planned positions
-    _threat_rows(rows, Q, qref, scenario.threats, margins.threat, all_threats)
-    _zone_rows(rows, Q, qref, scenario, surrogate, margins.zone, all_threats)
+    _threat_rows(rows, Q, qref, scenario.threats, margins.threat, dense_geometry)
+    _zone_rows(rows, Q, qref, scenario, surrogate, margins.zone, dense_geometry)
 
 
-def _threat_rows(rows: _Rows, Q, qref: np.ndarray, threats, margin: float, all_threats: bool) -> None:
+def _threat_rows(rows: _Rows, Q, qref: np.ndarray, threats, margin: float, dense_geometry: bool) -> None:
     """Keep the points ``Q`` (SX, (3, q)) out of each threat grown by ``margin`` m, where their planned positions ``qref`` (q, 3) are near it."""
     import casadi as ca
 
@@ -366,14 +366,14 @@ def _threat_rows(rows: _Rows, Q, qref: np.ndarray, threats, margin: float, all_t
         d = qref - c
         horiz = np.hypot(d[:, 0], d[:, 1])
         if th.shape == "cylinder":
-            near = np.ones(len(qref), bool) if all_threats else horiz < th.radius + THREAT_NEAR
+            near = np.ones(len(qref), bool) if dense_geometry else horiz < th.radius + THREAT_NEAR
             idx = np.flatnonzero(near)
             if idx.size:
                 q = Q[:, idx.tolist()]
                 rows.add(((q[0, :] - c[0]) ** 2 + (q[1, :] - c[1]) ** 2 - R * R) / (2 * R), 0.0, np.inf)
             continue
         dist = np.linalg.norm(d, axis=1)
-        near = np.ones(len(qref), bool) if all_threats else dist < th.radius + THREAT_NEAR
+        near = np.ones(len(qref), bool) if dense_geometry else dist < th.radius + THREAT_NEAR
         # a point planned under the dome's base stays under it rather than being pushed around it
         below = near & (qref[:, 2] < c[2]) & (horiz < R)
         above = near & ~below
@@ -507,7 +507,7 @@ def _solver(w, J, rows: _Rows, ipopt_options: dict):
 
 
 def _build(scenario, planned, surrogate: TerrainSurrogate, ref: _Guess, start, goal, margins: Margins, dt: float,
-           all_threats: bool, ipopt_options: dict) -> _Problem:
+           dense_geometry: bool, ipopt_options: dict) -> _Problem:
     """The NLP on ``ref``'s grid (``N = len(ref.j)``), within the ``planned`` envelope.
 
     Parameters
@@ -523,9 +523,9 @@ def _build(scenario, planned, surrogate: TerrainSurrogate, ref: _Guess, start, g
     margins : Margins
     dt : float
         Verification step, s (widens the curvature bound's window).
-    all_threats : bool
-        Constrain every point against every threat and the midpoints against the ground (after
-        a repair found a violation between knots).
+    dense_geometry : bool
+        Constrain every knot and midpoint against the ground, every threat and every zone, not
+        only those near the planned path (after a repair found a violation between knots).
     ipopt_options : dict
         Overrides of the IPOPT defaults.
     """
@@ -535,7 +535,7 @@ def _build(scenario, planned, surrogate: TerrainSurrogate, ref: _Guess, start, g
     # row order (shooting, envelope, geometry) is part of the result: IPOPT's iterates depend on it
     k = _shooting(n, rows)
     _envelope_rows(rows, k, planned, caps, scenario.limits, margins, dt)
-    _geometry_rows(rows, k, scenario, surrogate, ref, margins, all_threats)
+    _geometry_rows(rows, k, scenario, surrogate, ref, margins, dense_geometry)
     J = _objective(k, ref)
     lbx, ubx = _bounds(scenario, planned, caps, surrogate, ref, start, goal, margins)
     lbg, ubg = np.concatenate(rows.lbg), np.concatenate(rows.ubg)

@@ -55,11 +55,11 @@ COLUMNS = (
 #: Unit of each column (``-``: a fraction 0..1).
 UNITS = dict(zip(COLUMNS, ("s", "m", "m", "m", "m/s", "m/s", "m/s", "rad", "rad", "rad", "m", "m",
                            "-", "-", "-", "-", "m", "m", "m", "m", "W")))
-#: The arrays of a :class:`Flight` and the columns each one fills, in :data:`COLUMNS` order.
 #: The columns a flown log must give a number for at every sample: what the verdict judges (the
 #: terrain, the reference and the tracking error may be unknown, NaN, off the map or for a log).
 FINITE_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "motor1", "motor2", "motor3", "motor4",
                   "power_w")
+#: The arrays of a :class:`Flight` and the columns each one fills, in :data:`COLUMNS` order.
 _FIELDS = {
     "t": ("t",), "p": ("x", "y", "z"), "v": ("vx", "vy", "vz"), "attitude": ("roll", "pitch", "yaw"),
     "agl": ("agl",), "terrain": ("terrain",), "motors": ("motor1", "motor2", "motor3", "motor4"),

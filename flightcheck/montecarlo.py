@@ -105,7 +105,7 @@ def draw_wind(base_wind, ss: np.random.SeedSequence) -> tuple[float, float, floa
     return (scale * (c * e - s * n), scale * (s * e + c * n), scale * u)
 
 
-#: A threat's limit is a margin of 0 m from its edge: its relative margin is taken against this, m.
+#: A threat's or a zone's limit is a margin of 0 m from its edge: its relative margin is taken against this, m.
 BINDING_THREAT_SCALE_M = 100.0
 
 

@@ -748,17 +748,18 @@ _IN_2D = "Array(float64, 2, 'C', readonly=True)"
 _IN_1D = "Array(float64, 1, 'C', readonly=True)"
 
 
-@kernel(f"void({_IN_2D}, {_IN_2D}, Array(float64, 3, 'C', readonly=True), float64, float64, float64, float64, "
-        f"float64, {_IN_2D}, {_IN_1D}, Array(uint8, 1, 'C', readonly=True), float64[::1], float64[::1], "
+@kernel(f"void({_IN_2D}, {_IN_2D}, Array(float64, 3, 'C', readonly=True), float64, float64, float64, "
+        f"{_IN_2D}, {_IN_1D}, Array(uint8, 1, 'C', readonly=True), float64[::1], float64[::1], "
         "float64[::1], float64[::1], float64[::1], float64[:, ::1], float64[:, ::1])")
-def _exact_kernel(P, elev, blockmax, ox, oy, cell, max_climb, max_turn, tc, tr, tcyl,
-                  seg_len, clear, clear_t, climb, turn, pen, pen_t):
-    """:func:`_path_segments` with the exact clearance everywhere, for one path or track ``P (m, 3)``.
+def _exact_kernel(P, elev, blockmax, ox, oy, cell, tc, tr, tcyl, seg_len, clear, clear_t, climb, turn, pen, pen_t):
+    """:func:`_path_segments` with every quantity exact, for one path or track ``P (m, 3)``.
 
-    Its own entry point with one signature, inputs read-only, so that :func:`check` and
+    Clearance everywhere (no floor), and every climb and turn angle (limits of 0: each angle is
+    beyond them), so that :func:`check` reports the extremes as well as the breaches. Its own
+    entry point with one signature, inputs read-only, so that :func:`check` and
     :func:`check_track` share one compiled specialisation whatever arrays they are given.
     """
-    _path_segments(P, elev, blockmax, ox, oy, cell, np.inf, math.tan(max_climb), math.cos(max_turn), tc, tr, tcyl,
+    _path_segments(P, elev, blockmax, ox, oy, cell, np.inf, 0.0, 1.0, tc, tr, tcyl,
                    seg_len, clear, clear_t, climb, turn, pen, pen_t)
 
 
@@ -885,7 +886,7 @@ class KernelWorld:
         Each zone's edge range, band (m), AGL flag, bounding box and AMSL height bounds.
     scalars : ndarray, shape (N_SCALARS,)
         The scalar fields and the weights as float64 at the ``SCALAR_*`` indices: one kernel
-        argument instead of seventeen, because on a small population numba's dispatch of each
+        argument instead of one each, because on a small population numba's dispatch of each
         argument costs more than the kernel's work.
     """
 
@@ -1246,8 +1247,8 @@ def _exact_segments(w: KernelWorld, P: np.ndarray) -> tuple[np.ndarray, ...]:
     pen_t = np.empty((nseg, k))
     # as Python until this process has spent SWITCH_SECONDS on it: a flight's verdict then needs no
     # numba (importing it and loading the kernel take longer than the walk), a batch compiles it once
-    call(_exact_kernel, P, w.elevation, w.block_max, w.x_min, w.y_min, w.cell_size, 0.0, 0.0, w.threat_center, w.threat_radius, w.threat_cylinder, seg_len, clear, clear_t, climb, turn,
-         pen, pen_t, python_seconds=nseg * (PYTHON_SECONDS_PER_SEGMENT + k * PYTHON_SECONDS_PER_THREAT))
+    call(_exact_kernel, P, w.elevation, w.block_max, w.x_min, w.y_min, w.cell_size, w.threat_center, w.threat_radius,
+         w.threat_cylinder, seg_len, clear, clear_t, climb, turn, pen, pen_t, python_seconds=nseg * (PYTHON_SECONDS_PER_SEGMENT + k * PYTHON_SECONDS_PER_THREAT))
     return seg_len, clear, clear_t, climb, turn, pen, pen_t
 
 

@@ -24,8 +24,8 @@ def _exact_both_ways(world: KernelWorld, P: np.ndarray):
     results = []
     for run in (constraints._exact_kernel, compiled(constraints._exact_kernel)):
         out = [np.full(nseg, -1.0) for _ in range(4)] + [np.zeros(max(nseg - 1, 0)), np.empty((nseg, k)), np.empty((nseg, k))]
-        args = [P, world.elevation, world.block_max, world.x_min, world.y_min, world.cell_size, world.limits.max_climb,
-                world.limits.max_turn, world.threat_center, world.threat_radius, world.threat_cylinder, *out]
+        args = [P, world.elevation, world.block_max, world.x_min, world.y_min, world.cell_size, world.threat_center,
+                world.threat_radius, world.threat_cylinder, *out]
         run(*(_as_python(*args) if run is constraints._exact_kernel else args))
         results.append(out)
     return results

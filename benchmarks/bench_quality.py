@@ -300,8 +300,8 @@ class HHOVariant(HHO):
         N, D = X.shape
         x_prey = self.best_x
         x_mean = np.full(D, X.mean()) if "scalar_mean" in s else eq12_mean_position(X)
-        E = eq9_escape_energy(eq10_initial_energy(rng, N), frac)
-        J = eq15_jump_strength(rng, N)
+        E = eq9_escape_energy(eq10_initial_energy(rng.random(N)), frac)
+        J = eq15_jump_strength(rng.random(N))
         u = rng.random(N)
         absE = np.abs(E)
         explore = absE >= 1.0
@@ -309,10 +309,10 @@ class HHOVariant(HHO):
         hard = absE < 0.5
         esc = u >= 0.5
         raw = np.empty_like(X)
-        moves = ((soft & esc, lambda i: eq13_soft_besiege(X[i], x_prey, E[i], J[i])),
-                 (hard & esc, lambda i: eq16_hard_besiege(X[i], x_prey, E[i])),
-                 (soft & ~esc, lambda i: eq17_soft_dive(X[i], x_prey, E[i], J[i])),
-                 (hard & ~esc, lambda i: eq20_hard_dive(x_mean, x_prey, E[i], J[i])))
+        moves = ((soft & esc, lambda i: eq13_soft_besiege(X[i], x_prey, E[i, None], J[i, None])),
+                 (hard & esc, lambda i: eq16_hard_besiege(X[i], x_prey, E[i, None])),
+                 (soft & ~esc, lambda i: eq17_soft_dive(X[i], x_prey, E[i, None], J[i, None])),
+                 (hard & ~esc, lambda i: eq20_hard_dive(x_mean, x_prey, E[i, None], J[i, None])))
         for mask, move in moves:
             i = np.flatnonzero(mask)
             if i.size:

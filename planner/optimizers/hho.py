@@ -14,31 +14,39 @@ from planner.optimizers.base import Optimizer, register
 # Heidari et al.'s HHO; Heidari's own numbering is given in brackets.
 
 
-def eq9_escape_energy(e0: np.ndarray, frac: float) -> np.ndarray:
+# Each update equation is one elementwise function of floats or of arrays that broadcast: numpy
+# runs it on whole populations, and the optimizer's compiled moves call it element by element, so
+# what a reader edits here is what the optimizer does (tests/planner/test_fused_moves.py).
+
+
+@kernel(inline="always")
+def eq9_escape_energy(e0, frac):
     """Escape energy ``E = 2 E0 (1 - t/T)`` (Eq. 9) [Heidari Eq. 3].
 
     Parameters
     ----------
-    e0 : numpy.ndarray, shape (N,)
-        Initial energies in (-1, 1).
+    e0 : float or numpy.ndarray
+        Initial energies in (-1, 1) (Eq. 10).
     frac : float
         Progress ``t / T`` in [0, 1).
 
     Returns
     -------
-    numpy.ndarray, shape (N,)
+    float or numpy.ndarray, the shape of ``e0``
     """
     return 2.0 * e0 * (1.0 - frac)
 
 
-def eq10_initial_energy(rng: np.random.Generator, n: int) -> np.ndarray:
-    """Initial energy ``E0 = 2 rand - 1`` per hawk (Eq. 10), shape (n,)."""
-    return 2.0 * rng.random(n) - 1.0
+@kernel(inline="always")
+def eq10_initial_energy(r):
+    """Initial energy ``E0 = 2 rand - 1`` (Eq. 10) from uniform draws ``r`` in [0, 1), one per hawk."""
+    return 2.0 * r - 1.0
 
 
-def eq15_jump_strength(rng: np.random.Generator, n: int) -> np.ndarray:
-    """Jump strength ``J = 2 (1 - r5)`` per hawk (Eq. 15), shape (n,)."""
-    return 2.0 * (1.0 - rng.random(n))
+@kernel(inline="always")
+def eq15_jump_strength(r5):
+    """Jump strength ``J = 2 (1 - r5)`` (Eq. 15) from uniform draws ``r5`` in [0, 1), one per hawk."""
+    return 2.0 * (1.0 - r5)
 
 
 def eq12_mean_position(X: np.ndarray) -> np.ndarray:
@@ -63,17 +71,27 @@ def eq12_mean_position(X: np.ndarray) -> np.ndarray:
     return total / X.shape[0]
 
 
+@kernel(inline="always")
+def eq11_perch_on_random(x, x_rand, r1, r2):
+    """Exploration with ``q >= 0.5`` (Eq. 11, first line): ``X_rand - r1 |X_rand - 2 r2 X|``."""
+    return x_rand - r1 * abs(x_rand - 2.0 * r2 * x)
+
+
+@kernel(inline="always")
+def eq11_perch_on_family(x_prey, x_mean, lower, upper, r3, r4):
+    """Exploration with ``q < 0.5`` (Eq. 11, second line): ``(X_prey - X_m) - r3 (lb + r4 (ub - lb))``."""
+    return (x_prey - x_mean) - r3 * (lower + r4 * (upper - lower))
+
+
 def eq11_explore(X: np.ndarray, population: np.ndarray, x_prey: np.ndarray, x_mean: np.ndarray,
                  lower: np.ndarray, upper: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Exploration (Eq. 11) [Heidari Eq. 1]: perch on a random hawk or relative to the family.
 
-    ``q >= 0.5``: ``X_rand - r1 |X_rand - 2 r2 X|``; ``q < 0.5``:
-    ``(X_prey - X_mean) - r3 (lb + r4 (ub - lb))``. ``q, r1 … r4`` are scalars per
-    hawk, ``X_rand`` a uniformly chosen member of ``population`` (possibly the
-    hawk itself), as in Heidari's reference description.
-
-    The optimizer runs the same arithmetic compiled, on the same draws
-    (:func:`_explore_trials`; tests/planner/test_fused_moves.py checks they agree bit for bit).
+    :func:`eq11_perch_on_random` where ``q >= 0.5``, else :func:`eq11_perch_on_family`; ``q,
+    r1 … r4`` are scalars per hawk, drawn here in that order as ``rng.random((5, m))``, then
+    ``X_rand`` a uniformly chosen member of ``population`` (possibly the hawk itself), as in
+    Heidari's reference description. The optimizer takes the same draws in the same order
+    (:meth:`HHO.hawks_step`).
 
     Parameters
     ----------
@@ -94,75 +112,49 @@ def eq11_explore(X: np.ndarray, population: np.ndarray, x_prey: np.ndarray, x_me
     m = X.shape[0]
     q, r1, r2, r3, r4 = rng.random((5, m, 1))
     x_rand = population[rng.integers(0, population.shape[0], m)]
-    on_random = x_rand - r1 * np.abs(x_rand - 2.0 * r2 * X)
-    on_family = (x_prey - x_mean) - r3 * (lower + r4 * (upper - lower))
-    return np.where(q >= 0.5, on_random, on_family)
+    return np.where(q >= 0.5, eq11_perch_on_random(X, x_rand, r1, r2),
+                    eq11_perch_on_family(x_prey, x_mean, lower, upper, r3, r4))
 
 
-def eq13_soft_besiege(X: np.ndarray, x_prey: np.ndarray, E: np.ndarray, J: np.ndarray) -> np.ndarray:
+@kernel(inline="always")
+def eq13_soft_besiege(x, x_prey, e, j):
     """Soft besiege ``ΔX - E |J X_prey - X|`` with ``ΔX = X_prey - X`` (Eq. 13, 14).
 
     Parameters
     ----------
-    X : numpy.ndarray, shape (m, D)
-    x_prey : numpy.ndarray, shape (D,)
-    E, J : numpy.ndarray, shape (m,)
-        Escape energy and jump strength per hawk.
+    x : float or numpy.ndarray, shape (m, D)
+        Positions.
+    x_prey : float or numpy.ndarray, shape (D,)
+    e, j : float or numpy.ndarray, shape (m, 1)
+        Escape energy and jump strength per hawk, broadcast over its dimensions.
 
     Returns
     -------
-    numpy.ndarray, shape (m, D)
+    float or numpy.ndarray, shape (m, D)
     """
-    return (x_prey - X) - E[:, None] * np.abs(J[:, None] * x_prey - X)
+    return (x_prey - x) - e * abs(j * x_prey - x)
 
 
-def eq16_hard_besiege(X: np.ndarray, x_prey: np.ndarray, E: np.ndarray) -> np.ndarray:
-    """Hard besiege ``X_prey - E |ΔX|`` (Eq. 16).
-
-    Parameters
-    ----------
-    X : numpy.ndarray, shape (m, D)
-    x_prey : numpy.ndarray, shape (D,)
-    E : numpy.ndarray, shape (m,)
-
-    Returns
-    -------
-    numpy.ndarray, shape (m, D)
-    """
-    return x_prey - E[:, None] * np.abs(x_prey - X)
+@kernel(inline="always")
+def eq16_hard_besiege(x, x_prey, e):
+    """Hard besiege ``X_prey - E |ΔX|`` (Eq. 16); shapes as :func:`eq13_soft_besiege`'s."""
+    return x_prey - e * abs(x_prey - x)
 
 
-def eq17_soft_dive(X: np.ndarray, x_prey: np.ndarray, E: np.ndarray, J: np.ndarray) -> np.ndarray:
-    """First trial ``Y = X_prey - E |J X_prey - X|`` of the soft besiege with dives (Eq. 17).
-
-    Parameters
-    ----------
-    X : numpy.ndarray, shape (m, D)
-    x_prey : numpy.ndarray, shape (D,)
-    E, J : numpy.ndarray, shape (m,)
-
-    Returns
-    -------
-    numpy.ndarray, shape (m, D)
-    """
-    return x_prey - E[:, None] * np.abs(J[:, None] * x_prey - X)
+@kernel(inline="always")
+def eq17_soft_dive(x, x_prey, e, j):
+    """First trial ``Y = X_prey - E |J X_prey - X|`` of the soft besiege with dives (Eq. 17); shapes as :func:`eq13_soft_besiege`'s."""
+    return x_prey - e * abs(j * x_prey - x)
 
 
-def eq20_hard_dive(x_mean: np.ndarray, x_prey: np.ndarray, E: np.ndarray, J: np.ndarray) -> np.ndarray:
+@kernel(inline="always")
+def eq20_hard_dive(x_mean, x_prey, e, j):
     """First trial ``Y = X_prey - E |J X_prey - X_m|`` of the hard besiege with dives (Eq. 20).
 
-    Parameters
-    ----------
-    x_mean : numpy.ndarray, shape (D,)
-        Mean position ``X_m`` of the population (Eq. 12).
-    x_prey : numpy.ndarray, shape (D,)
-    E, J : numpy.ndarray, shape (m,)
-
-    Returns
-    -------
-    numpy.ndarray, shape (m, D)
+    ``x_mean`` is the population's mean position ``X_m`` (Eq. 12), shape (D,); the others as
+    in :func:`eq13_soft_besiege`.
     """
-    return x_prey - E[:, None] * np.abs(J[:, None] * x_prey - x_mean)
+    return x_prey - e * abs(j * x_prey - x_mean)
 
 
 def eq19_levy_sigma(beta: float = 1.5) -> float:
@@ -175,11 +167,20 @@ def eq19_levy_sigma(beta: float = 1.5) -> float:
 _levy_sigma = functools.lru_cache(eq19_levy_sigma)  # the optimizer's, once per beta
 
 
-def eq18_levy(rng: np.random.Generator, shape: tuple[int, ...], beta: float = 1.5) -> np.ndarray:
-    """Lévy flight steps ``0.01 u σ / |v|^(1/β)`` by Mantegna's method (Eq. 18).
+@kernel(inline="always")
+def eq18_mantegna_step(u, v_power, sigma):
+    """Lévy flight step ``0.01 u σ / |v|^(1/β)`` (Eq. 18) from the normal draw ``u`` and ``v_power = |v|^(1/β)``.
 
-    ``u, v ~ N(0, 1)`` (Mantegna 1994; the paper's "between 0 and 1" is read
-    as the reference HHO's normal draws).
+    The power is the caller's: numpy's SIMD ``pow`` and libm's differ in the last bit, so the
+    optimizer and :func:`eq18_levy` both take it from numpy.
+    """
+    return 0.01 * (u * sigma) / v_power
+
+
+def eq18_levy(rng: np.random.Generator, shape: tuple[int, ...], beta: float = 1.5) -> np.ndarray:
+    """Lévy flight steps by Mantegna's method (Eq. 18), ``u, v ~ N(0, 1)`` drawn in that order.
+
+    (Mantegna 1994; the paper's "between 0 and 1" is read as the reference HHO's normal draws.)
 
     Parameters
     ----------
@@ -193,29 +194,39 @@ def eq18_levy(rng: np.random.Generator, shape: tuple[int, ...], beta: float = 1.
     -------
     numpy.ndarray, shape ``shape``
     """
-    u = rng.standard_normal(shape) * eq19_levy_sigma(beta)
+    u = rng.standard_normal(shape)
     v = rng.standard_normal(shape)
-    return 0.01 * u / np.abs(v) ** (1.0 / beta)
+    return eq18_mantegna_step(u, np.abs(v) ** (1.0 / beta), eq19_levy_sigma(beta))
+
+
+@kernel(inline="always")
+def eq17_second_trial(y, s, levy):
+    """Second trial ``Z = Y + S ∘ LF(D)`` of a dive (Eq. 17, 20), from ``S ~ U(0, 1)`` and the Lévy step ``LF``."""
+    return y + s * levy
 
 
 def eq17_levy_jump(Y: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Second trial ``Z = Y + S ∘ LF(D)``, ``S ~ U(0, 1)^D`` per hawk (Eq. 17, 20).
+    """:func:`eq17_second_trial` of the first trials ``Y (m, D)``: ``S = rng.random((m, D))``, then :func:`eq18_levy`.
 
-    The optimizer runs :func:`_levy_trials`, the same draws and values with the elementwise
-    part compiled (tests/planner/test_fused_moves.py checks they agree bit for bit).
-
-    Parameters
-    ----------
-    Y : numpy.ndarray, shape (m, D)
-        First trials (clipped).
-    rng : numpy.random.Generator
+    The optimizer runs :func:`_levy_trials`, the same draws in the same order.
 
     Returns
     -------
     numpy.ndarray, shape (m, D)
+        Not yet clipped.
     """
     S = rng.random(Y.shape)
-    return Y + S * eq18_levy(rng, Y.shape)
+    return eq17_second_trial(Y, S, eq18_levy(rng, Y.shape))
+
+
+@kernel(inline="always")
+def clip_to(v, lower, upper):
+    """``v`` within ``[lower, upper]``: ``np.maximum`` then ``np.minimum``, as :meth:`Optimizer.clip`, for one element."""
+    if v < lower:
+        v = lower
+    if v > upper:
+        v = upper
+    return v
 
 
 # Array types of the kernels' signatures: inputs read-only (a writable array passes too), outputs writable.
@@ -229,9 +240,8 @@ _INDEX = "Array(int64, 1, 'C', readonly=True)"
 def _hawk_moves(X, draws, frac, target, lower, upper, trial, E, x_mean, dive):
     """Energies, mean and the clipped trials of the hawks with ``|E| < 1`` (Eq. 9, 10, 12, 13, 15–17, 20).
 
-    One compiled call in place of some forty small array operations per iteration; each value
-    is computed with the operations of the equation functions, in their order, so the trials
-    are the same bit for bit.
+    One compiled call in place of some forty small array operations per iteration, calling the
+    equation functions element by element.
 
     Parameters
     ----------
@@ -268,17 +278,16 @@ def _hawk_moves(X, draws, frac, target, lower, upper, trial, E, x_mean, dive):
             x_mean[d] += X[h, d]
     for d in range(D):
         x_mean[d] = x_mean[d] / N
-    scale = 1.0 - frac
     n_explore = 0
     for h in range(N):
-        e = 2.0 * (2.0 * draws[h] - 1.0) * scale  # Eq. 10, then Eq. 9
+        e = eq9_escape_energy(eq10_initial_energy(draws[h]), frac)
         E[h] = e
         a = abs(e)
         if not a < 1.0:
             dive[h] = False
             n_explore += 1
             continue
-        j = 2.0 * (1.0 - draws[N + h])  # Eq. 15
+        j = eq15_jump_strength(draws[N + h])
         escapes = draws[2 * N + h] >= 0.5
         soft = a >= 0.5
         dive[h] = not escapes
@@ -286,20 +295,12 @@ def _hawk_moves(X, draws, frac, target, lower, upper, trial, E, x_mean, dive):
             t = target[d]
             x = X[h, d]
             if escapes:
-                if soft:
-                    v = (t - x) - e * abs(j * t - x)  # Eq. 13, 14
-                else:
-                    v = t - e * abs(t - x)  # Eq. 16
+                v = eq13_soft_besiege(x, t, e, j) if soft else eq16_hard_besiege(x, t, e)
             elif soft:
-                v = t - e * abs(j * t - x)  # Eq. 17, Y
+                v = eq17_soft_dive(x, t, e, j)
             else:
-                v = t - e * abs(j * t - x_mean[d])  # Eq. 20, Y
-            # np.maximum then np.minimum, as Optimizer.clip
-            if v < lower[d]:
-                v = lower[d]
-            if v > upper[d]:
-                v = upper[d]
-            trial[h, d] = v
+                v = eq20_hard_dive(x_mean[d], t, e, j)
+            trial[h, d] = clip_to(v, lower[d], upper[d])
     return n_explore
 
 
@@ -307,9 +308,8 @@ def _hawk_moves(X, draws, frac, target, lower, upper, trial, E, x_mean, dive):
 def _explore_trials(X, E, draws, picks, x_prey, x_mean, lower, upper, trial):
     """The clipped Eq. 11 moves of the hawks with ``|E| >= 1``, written into their rows of ``trial``.
 
-    :func:`eq11_explore` followed by :meth:`Optimizer.clip`, element by element with the same
-    operations in the same order, so the moves are the same bit for bit; the draws are taken
-    by the caller exactly as :func:`eq11_explore` takes them.
+    :func:`eq11_explore` followed by :meth:`Optimizer.clip`, element by element; the draws are
+    taken by the caller exactly as :func:`eq11_explore` takes them.
 
     Parameters
     ----------
@@ -339,14 +339,10 @@ def _explore_trials(X, E, draws, picks, x_prey, x_mean, lower, upper, trial):
         e += 1
         for d in range(X.shape[1]):
             if q >= 0.5:
-                v = X[r, d] - r1 * abs(X[r, d] - 2.0 * r2 * X[h, d])
+                v = eq11_perch_on_random(X[h, d], X[r, d], r1, r2)
             else:
-                v = (x_prey[d] - x_mean[d]) - r3 * (lower[d] + r4 * (upper[d] - lower[d]))
-            if v < lower[d]:
-                v = lower[d]
-            if v > upper[d]:
-                v = upper[d]
-            trial[h, d] = v
+                v = eq11_perch_on_family(x_prey[d], x_mean[d], lower[d], upper[d], r3, r4)
+            trial[h, d] = clip_to(v, lower[d], upper[d])
 
 
 def _levy_trials(trial: np.ndarray, z_idx: np.ndarray, lower: np.ndarray, upper: np.ndarray,
@@ -354,9 +350,8 @@ def _levy_trials(trial: np.ndarray, z_idx: np.ndarray, lower: np.ndarray, upper:
     """The clipped second trials ``Z`` (Eq. 17, 18, 20) of the hawks ``z_idx``, from their ``Y`` in ``trial``.
 
     :func:`eq17_levy_jump` on ``trial[z_idx]`` followed by :meth:`Optimizer.clip`, with the
-    same draws in the same order and the same results bit for bit: the power ``|v|^(1/β)``
-    stays in numpy (its SIMD ``pow`` and libm's differ in the last bit), the rest is one
-    compiled loop.
+    same draws in the same order: the power ``|v|^(1/β)`` in numpy, as :func:`eq18_levy` takes
+    it, the rest one compiled loop.
 
     Returns
     -------
@@ -374,16 +369,12 @@ def _levy_trials(trial: np.ndarray, z_idx: np.ndarray, lower: np.ndarray, upper:
 
 @kernel(f"void({_IN2}, {_INDEX}, {_IN2}, {_IN2}, float64, {_IN2}, {_IN1}, {_IN1}, float64[:, ::1])")
 def _levy_kernel(trial, z_idx, S, u, sigma, v_pow, lower, upper, Z):
-    """``Z = clip(Y + S (0.01 u σ / |v|^(1/β)))`` per element, the operations in :func:`eq17_levy_jump`'s order."""
+    """``Z = clip(Y + S LF)`` per element (:func:`eq17_second_trial` of :func:`eq18_mantegna_step`)."""
     for h in range(z_idx.shape[0]):
         row = z_idx[h]
         for d in range(Z.shape[1]):
-            z = trial[row, d] + S[h, d] * (0.01 * (u[h, d] * sigma) / v_pow[h, d])
-            if z < lower[d]:
-                z = lower[d]
-            if z > upper[d]:
-                z = upper[d]
-            Z[h, d] = z
+            z = eq17_second_trial(trial[row, d], S[h, d], eq18_mantegna_step(u[h, d], v_pow[h, d], sigma))
+            Z[h, d] = clip_to(z, lower[d], upper[d])
 
 
 @kernel(f"int64({_IN2}, {_IN1}, int64, {_INDEX}, Array(boolean, 1, 'C', readonly=True), float64[:, ::1], "

@@ -38,31 +38,44 @@ def sine_cosine_move(X: np.ndarray, destination: np.ndarray, amplitude: float,
     """
     X = np.ascontiguousarray(X, dtype=np.float64)  # the kernel's one signature; no copy for the optimizers' arrays
     destination = np.ascontiguousarray(destination, dtype=np.float64)
-    r2 = rng.uniform(0.0, 2.0 * np.pi, X.shape)
-    r3 = rng.uniform(scale_low, scale_high, X.shape)
-    r4 = rng.random(X.shape)
+    r2, r3, r4 = sine_cosine_draws(rng, X.shape, scale_low, scale_high)
     out = np.empty_like(X)
     compiled(_sine_cosine_kernel)(X, destination, amplitude, r2, r3, r4, out)
     return out
 
 
+def sine_cosine_draws(rng: np.random.Generator, shape: tuple[int, int], scale_low: float,
+                      scale_high: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The draws of one sine-cosine move, in their order: ``r2 ~ U(0, 2π)``, ``r3 ~ U(scale_low, scale_high)``, ``r4 ~ U(0, 1)``, each of ``shape``."""
+    r2 = rng.uniform(0.0, 2.0 * np.pi, shape)
+    r3 = rng.uniform(scale_low, scale_high, shape)
+    r4 = rng.random(shape)
+    return r2, r3, r4
+
+
+@kernel(inline="always")
+def sine_cosine_step(x, destination, amplitude, r2, r3, r4):
+    """One coordinate's sine-cosine update: ``x + A sin(r2) |r3 P - x|`` if ``r4 < 0.5``, else with ``cos`` (floats).
+
+    libm's ``sin`` and ``cos`` (numpy's too), and no fused multiply-adds: the same bits
+    compiled and as Python.
+    """
+    # sin only where it is used, cos elsewhere: one transcendental per element, not two
+    wave = math.sin(r2) if r4 < 0.5 else math.cos(r2)
+    return x + amplitude * wave * abs(r3 * destination - x)
+
+
 @kernel("void(Array(float64, 2, 'C', readonly=True), Array(float64, 1, 'C', readonly=True), float64, "
         "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1])")
 def _sine_cosine_kernel(X, destination, amplitude, r2, r3, r4, out):
-    """:func:`sine_cosine_move`'s arithmetic on given draws, element by element, into ``out``.
+    """:func:`sine_cosine_step` of every element on given draws, into ``out``.
 
     One compiled loop in place of a masked ``np.sin`` (whose ``where=`` path runs the ufunc
-    on short stretches) and six array operations; each element is computed with the same
-    operations in the same order as the array expression ``X + A * wave * |r3 P - X|``
-    (no fastmath, so no fused multiply-adds), and libm's sin and cos are numpy's, so the
-    moves are the same bit for bit.
+    on short stretches) and six array operations.
     """
     for i in range(X.shape[0]):
         for j in range(X.shape[1]):
-            # sin only where it is used, cos elsewhere: one transcendental per element, not two
-            wave = math.sin(r2[i, j]) if r4[i, j] < 0.5 else math.cos(r2[i, j])
-            x = X[i, j]
-            out[i, j] = x + amplitude * wave * abs(r3[i, j] * destination[j] - x)
+            out[i, j] = sine_cosine_step(X[i, j], destination[j], amplitude, r2[i, j], r3[i, j], r4[i, j])
 
 
 def eq3_4_amplitude(frac: float, a: float = 2.0) -> float:

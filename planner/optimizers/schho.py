@@ -8,8 +8,8 @@ import numpy as np
 
 from planner._jit_cache import compiled, kernel
 from planner.optimizers.base import register
-from planner.optimizers.hho import _IN1, _IN2, HHO, _accept
-from planner.optimizers.sca import sine_cosine_move
+from planner.optimizers.hho import _IN1, _IN2, HHO, _accept, clip_to
+from planner.optimizers.sca import eq3_4_amplitude, sine_cosine_draws, sine_cosine_move, sine_cosine_step
 
 
 def eq22_cauchy_mutation(x_best: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -52,8 +52,12 @@ def eq24_adaptive_weight(x_prey: np.ndarray, frac: float) -> np.ndarray:
 
 
 def eq27_sca_amplitude(frac: float, a: float = 2.0) -> float:
-    """SCA amplitude ``r6 = a - t a / T`` (Eq. 27), from ``a`` down to 0."""
-    return a - frac * a
+    """SCA amplitude ``r6 = a - t a / T`` (Eq. 27), from ``a`` down to 0: SCA's own (Mirjalili 2016, Eq. 3.4)."""
+    return eq3_4_amplitude(frac, a)
+
+
+#: The range of ``r8`` in Eq. 25 (SCA's ``r3``), as the paper states it.
+SCALE_LOW, SCALE_HIGH = -2.0, 2.0
 
 
 def eq25_sca_step(X: np.ndarray, x_best: np.ndarray, r6: float, rng: np.random.Generator) -> np.ndarray:
@@ -76,7 +80,7 @@ def eq25_sca_step(X: np.ndarray, x_best: np.ndarray, r6: float, rng: np.random.G
     numpy.ndarray, shape (N, D)
         Not yet clipped.
     """
-    return sine_cosine_move(X, x_best, r6, rng, scale_low=-2.0, scale_high=2.0)
+    return sine_cosine_move(X, x_best, r6, rng, scale_low=SCALE_LOW, scale_high=SCALE_HIGH)
 
 
 @kernel(f"void({_IN2}, {_IN1}, float64, float64[:, ::1], float64[:, ::1], float64[:, ::1], {_IN1}, {_IN1}, "
@@ -84,21 +88,12 @@ def eq25_sca_step(X: np.ndarray, x_best: np.ndarray, r6: float, rng: np.random.G
 def _sca_trials(X, destination, amplitude, r7, r8, r9, lower, upper, out):
     """:func:`eq25_sca_step` on given draws followed by :meth:`Optimizer.clip`, element by element, into ``out``.
 
-    The arithmetic of :func:`planner.optimizers.sca._sine_cosine_kernel` (the same operations
-    in the same order, the same libm ``sin`` and ``cos``), then the clip, so the trials are
-    those of ``clip(eq25_sca_step(...))`` bit for bit; one compiled loop in place of the move
-    and two array operations.
+    One compiled loop in place of the move and two array operations.
     """
     for i in range(X.shape[0]):
         for j in range(X.shape[1]):
-            wave = math.sin(r7[i, j]) if r9[i, j] < 0.5 else math.cos(r7[i, j])
-            x = X[i, j]
-            v = x + amplitude * wave * abs(r8[i, j] * destination[j] - x)
-            if v < lower[j]:
-                v = lower[j]
-            if v > upper[j]:
-                v = upper[j]
-            out[i, j] = v
+            v = sine_cosine_step(X[i, j], destination[j], amplitude, r7[i, j], r8[i, j], r9[i, j])
+            out[i, j] = clip_to(v, lower[j], upper[j])
 
 
 @register
@@ -148,11 +143,9 @@ class SCHHO(HHO):
         if explored:
             trial = self.clip(eq22_cauchy_mutation(self.best_x, rng)[None, :])
             self.evaluate(trial)  # the best-so-far record keeps it only if better
-        # eq25_sca_step's draws (those of sine_cosine_move), in its order; move and clip compiled
+        # eq25_sca_step's draws, then its move and the clip compiled in one loop
         X = self.X
-        r7 = rng.uniform(0.0, 2.0 * np.pi, X.shape)
-        r8 = rng.uniform(-2.0, 2.0, X.shape)
-        r9 = rng.random(X.shape)
+        r7, r8, r9 = sine_cosine_draws(rng, X.shape, SCALE_LOW, SCALE_HIGH)
         lower, upper, rows, every, _, _, _, failed = self._scratch()
         trial = np.empty_like(X)
         compiled(_sca_trials)(X, self.best_x, eq27_sca_amplitude(frac), r7, r8, r9, lower, upper, trial)

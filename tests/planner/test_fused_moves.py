@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from planner._jit_cache import compiled
-from planner.optimizers.hho import (_explore_trials, _hawk_moves, _levy_trials, eq9_escape_energy, eq11_explore,
-                                    eq12_mean_position, eq13_soft_besiege, eq16_hard_besiege, eq17_levy_jump,
-                                    eq17_soft_dive, eq20_hard_dive)
+from planner.optimizers.hho import (_explore_trials, _hawk_moves, _levy_trials, eq9_escape_energy,
+                                    eq10_initial_energy, eq11_explore, eq12_mean_position, eq13_soft_besiege,
+                                    eq15_jump_strength, eq16_hard_besiege, eq17_levy_jump, eq17_soft_dive,
+                                    eq20_hard_dive)
 from planner.optimizers.sca import sine_cosine_move
 
 
@@ -57,15 +58,16 @@ def test_the_besiege_moves_match_eq9_to_eq20(seed):
     draws = rng.random(3 * N)
     trial, E, x_mean, dive = np.zeros((N, D)), np.empty(N), np.empty(D), np.empty(N, dtype=bool)
     explored = compiled(_hawk_moves)(X, draws, frac, target, lower, upper, trial, E, x_mean, dive)
-    e = eq9_escape_energy(2.0 * draws[:N] - 1.0, frac)  # Eq. 10's E0 from the same draws
-    J = 2.0 * (1.0 - draws[N:2 * N])  # Eq. 15
+    e = eq9_escape_energy(eq10_initial_energy(draws[:N]), frac)
+    J = eq15_jump_strength(draws[N:2 * N])
     escapes, soft, besieged = draws[2 * N:] >= 0.5, np.abs(e) >= 0.5, np.abs(e) < 1.0
     assert np.array_equal(E, e) and explored == np.count_nonzero(~besieged)
     assert np.array_equal(x_mean, eq12_mean_position(X)) and np.array_equal(dive, besieged & ~escapes)
-    moves = {"Eq. 13": (escapes & soft, eq13_soft_besiege(X, target, e, J)),
-             "Eq. 16": (escapes & ~soft, eq16_hard_besiege(X, target, e)),
-             "Eq. 17": (~escapes & soft, eq17_soft_dive(X, target, e, J)),
-             "Eq. 20": (~escapes & ~soft, eq20_hard_dive(x_mean, target, e, J))}
+    e1, J1 = e[:, None], J[:, None]  # per hawk, over its dimensions
+    moves = {"Eq. 13": (escapes & soft, eq13_soft_besiege(X, target, e1, J1)),
+             "Eq. 16": (escapes & ~soft, eq16_hard_besiege(X, target, e1)),
+             "Eq. 17": (~escapes & soft, eq17_soft_dive(X, target, e1, J1)),
+             "Eq. 20": (~escapes & ~soft, eq20_hard_dive(x_mean, target, e1, J1))}
     for name, (which, moved) in moves.items():
         rows = which & besieged
         assert rows.any(), name

@@ -12,7 +12,7 @@ import numpy as np
 
 from flightcheck.flight import Flight
 from flightcheck.limits import FlightLimits, check_turbulence
-from flightcheck.seeds import RunSeeds
+from flightcheck.seeds import RunSeeds, seed_doc
 from flightcheck.stages import fly_stage, plan_stage, smooth_stage
 from flightcheck.verdict import Verdict
 from planner.constraints import Violation
@@ -319,10 +319,6 @@ def _with_smoothing_failure(verdict: Verdict, smoothing) -> Verdict:
     return Verdict(False, verdict.stage, (v, *verdict.violations), verdict.metrics, verdict.report)
 
 
-def _seed_doc(ss) -> dict:
-    return {"entropy": ss.entropy, "spawn_key": list(ss.spawn_key)}
-
-
 def dependency_versions() -> dict:
     """Installed versions of the libraries a verdict depends on, and where the planner's kernels came from.
 
@@ -374,9 +370,9 @@ def verdict_document(scenario, result: CheckResult) -> dict:
                     "cell_size_m": scenario.terrain.cell_size, "resampled_from": scenario.terrain.resampled_from,
                     "exactness": scenario.terrain.grid_statement()},
         "frame": None if scenario.frame is None else {"crs": scenario.frame.crs, "name": scenario.frame.name},
-        "seeds": None if seeds is None else {"planner": seeds.planner, "wind": _seed_doc(seeds.wind),
-                                             "gusts": _seed_doc(seeds.gusts)},
-        "gust_seed": None if seeds is None else _seed_doc(seeds.gusts),
+        "seeds": None if seeds is None else {"planner": seeds.planner, "wind": seed_doc(seeds.wind),
+                                             "gusts": seed_doc(seeds.gusts)},
+        "gust_seed": None if seeds is None else seed_doc(seeds.gusts),
         "wind": None if result.wind is None else list(result.wind),
         "turbulence": result.turbulence,
         "aircraft": None if env is None else {**dataclasses.asdict(env),
@@ -392,8 +388,8 @@ def verdict_document(scenario, result: CheckResult) -> dict:
         doc["wind_study"] = {
             "summary": study.summary(), "samples": len(study.draws), "passed": study.passed,
             "interval_95": list(study.interval), "require": study.require, "worst_draw": study.worst.index,
-            "draws": [{"index": d.index, "wind": list(d.wind), "wind_seed": _seed_doc(d.wind_seed),
-                       "gust_seed": _seed_doc(d.gust_seed), "feasible": d.verdict.feasible,
+            "draws": [{"index": d.index, "wind": list(d.wind), "wind_seed": seed_doc(d.wind_seed),
+                       "gust_seed": seed_doc(d.gust_seed), "feasible": d.verdict.feasible,
                        "first_reason": d.verdict.first_reason() or None,
                        "end": d.flight.end.name.lower(), "energy_wh": d.verdict.metrics["energy_wh"],
                        "energy_needed_wh": d.verdict.metrics["energy_needed_wh"]} for d in study.draws],

@@ -14,7 +14,7 @@ import numpy as np
 
 from planner.errors import InputError
 
-__all__ = ["RunSeeds", "check_seed", "run_seed", "stable_hash", "wind_seeds"]
+__all__ = ["RunSeeds", "check_seed", "run_seed", "seed_doc", "stable_hash", "wind_seeds"]
 
 #: Separates a run's wind-sample sequences from its planner sequence.
 _WIND_TAG = 0x57494E44
@@ -80,3 +80,11 @@ def wind_seeds(base_seed: int, scenario: str, algorithm: str, run: int, sample: 
     ss = np.random.SeedSequence([*_run_entropy(base_seed, scenario, algorithm, run), _WIND_TAG, int(sample)])
     wind, gusts = ss.spawn(2)
     return RunSeeds(run_seed(base_seed, scenario, algorithm, run), wind, gusts)
+
+
+def seed_doc(ss: np.random.SeedSequence) -> dict:
+    """``ss`` as JSON, the form every output file writes: ``{"entropy": int, "spawn_key": [int, ...]}``.
+
+    ``np.random.SeedSequence(doc["entropy"], spawn_key=doc["spawn_key"])`` is ``ss`` again.
+    """
+    return {"entropy": ss.entropy, "spawn_key": list(ss.spawn_key)}

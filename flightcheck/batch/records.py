@@ -98,8 +98,9 @@ class RunRecord(_Record):
     wind : list of float or None
         Steady wind flown (east, north, up), m/s.
     turbulence : str or None
-    wind_seed, gust_seed : list or None
-        ``[entropy, spawn_key]`` of the wind-draw and gust seed sequences.
+    wind_seed, gust_seed : dict or None
+        The wind-draw and gust seed sequences, ``{"entropy": …, "spawn_key": […]}``
+        (:func:`flightcheck.seeds.seed_doc`; ``[entropy, spawn_key]`` in batches of earlier versions).
     flight_end, flight_violation : str or None
     flight_min_clearance : float or None
         m.
@@ -148,8 +149,8 @@ class RunRecord(_Record):
     wind_sample: int | None = None
     wind: list | None = None
     turbulence: str | None = None
-    wind_seed: list | None = None
-    gust_seed: list | None = None
+    wind_seed: dict | list | None = None
+    gust_seed: dict | list | None = None
     flight_end: str | None = None
     flight_violation: str | None = None
     flight_min_clearance: float | None = None

@@ -10,7 +10,7 @@ import numpy as np
 
 from flightcheck.batch.grid import FunctionTask, PathTask
 from flightcheck.batch.records import FunctionRecord, RunRecord
-from flightcheck.seeds import run_seed, wind_seeds
+from flightcheck.seeds import run_seed, seed_doc, wind_seeds
 
 __all__ = ["HISTORY_POINTS", "can_measure_memory", "install_scenarios", "peak_rss", "run_task", "subsample",
            "traced_peak", "warm_up"]
@@ -241,10 +241,6 @@ def _path_records(task: PathTask, scenario, only: frozenset | None) -> list[RunR
     return records
 
 
-def _seed_doc(ss: np.random.SeedSequence) -> list:
-    return [ss.entropy, list(ss.spawn_key)]
-
-
 def _flight_fields(task: PathTask, scenario, traj, sample: int, limits) -> dict:
     from flightcheck.montecarlo import draw_wind, fly_draw
 
@@ -253,7 +249,7 @@ def _flight_fields(task: PathTask, scenario, traj, sample: int, limits) -> dict:
     wind = draw_wind(scenario.flight.wind if s.wind is None else s.wind, seeds.wind)
     turbulence = s.turbulence if s.turbulence is not None else scenario.flight.turbulence
     fields = {"wind_sample": sample, "wind": list(wind), "turbulence": turbulence,
-              "wind_seed": _seed_doc(seeds.wind), "gust_seed": _seed_doc(seeds.gusts)}
+              "wind_seed": seed_doc(seeds.wind), "gust_seed": seed_doc(seeds.gusts)}
     if traj is None:
         return {**fields, "passed": False, "flight_violation": "no trajectory to fly"}
     draw = fly_draw(scenario, traj, limits, turbulence, wind, sample, seeds.wind, seeds.gusts)

@@ -438,8 +438,8 @@ def test_a_flown_batch_records_each_wind_sample(tmp_path):
     from flightcheck.montecarlo import draw_wind
 
     for r in res.records:
-        entropy, key = r.wind_seed
-        assert r.wind == list(draw_wind((3.0, 0.0, 0.0), np.random.SeedSequence(entropy, spawn_key=tuple(key))))
+        seed = np.random.SeedSequence(r.wind_seed["entropy"], spawn_key=tuple(r.wind_seed["spawn_key"]))
+        assert r.wind == list(draw_wind((3.0, 0.0, 0.0), seed))
     for r in res.records:
         assert r.smooth_status and r.flight_end and isinstance(r.passed, bool)
     row = res.summary[0]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from flightcheck.batch import FunctionRecord, ResultStore, RunRecord, record_from_dict
-from flightcheck.seeds import RunSeeds, run_seed, wind_seeds
+from flightcheck.seeds import RunSeeds, run_seed, seed_doc, wind_seeds
 from planner.errors import InputError
 
 
@@ -70,3 +70,10 @@ def test_a_format_1_path_record_drops_the_old_flight_seed():
             "wind_sample": 0, "flight_seed": 123}
     rec = record_from_dict(line, "paths")
     assert isinstance(rec, RunRecord) and rec.wind_sample == 0 and rec.gust_seed is None
+
+
+def test_a_seed_sequence_written_as_json_is_the_same_sequence_read_back():
+    ss = wind_seeds(7, "paper-case1", "schho", 3, 1).gusts
+    doc = json.loads(json.dumps(seed_doc(ss)))
+    again = np.random.SeedSequence(doc["entropy"], spawn_key=tuple(doc["spawn_key"]))
+    assert np.array_equal(np.random.default_rng(again).random(8), np.random.default_rng(ss).random(8))

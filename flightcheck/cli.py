@@ -142,7 +142,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="where verdict.json, report.html and the trajectory and flight go")
     vf.add_argument("--no-fly", action="store_true",
                     help="judge a path or trajectory as given: do not smooth or fly it")
-    vf.add_argument("--seed", type=_number("--seed", positive=False), default=1,
+    # only the flight uses it (its gusts and wind draws): given where nothing is flown, it is refused
+    vf.add_argument("--seed", dest="flight_seed", type=_number("--seed", positive=False), default=None,
                     help="seed of the run: the gusts use a child of it (default 1)")
     _weather_options(vf)
 
@@ -263,7 +264,8 @@ def _note_off_map(scenario) -> None:
 def _weather_given(args) -> list[str]:
     """The weather options given on the command line (by value: a default is not "given")."""
     given = [name for name, value in (("--wind", args.wind), ("--turbulence", args.turbulence),
-                                      ("--workers", args.workers)) if value is not None]
+                                      ("--workers", args.workers), ("--seed", getattr(args, "flight_seed", None)))
+             if value is not None]
     if args.wind_samples != 1:
         given.append("--wind-samples")
     if args.require != 1.0:
@@ -291,7 +293,8 @@ def _check_weather(args, flies: str | None) -> None:
             while wilson_interval(needed, needed)[0] < args.require:
                 needed += 1
             raise InputError(f"--require {args.require:g} cannot be met with --wind-samples {K}: even {K} of {K} "
-                             f"feasible gives a 95 % lower bound of {best:.2f}; it needs at least {needed} draws")
+                             f"feasible gives a 95 % lower bound of {math.floor(best * 1000) / 1000:.3f}; it needs "
+                             f"at least {needed} draws")
 
 
 def _executor_options(parser) -> None:
@@ -558,7 +561,8 @@ def _cmd_verify(args) -> int:
     subject = load_subject(args.subject, scenario)
     if subject.kind in ("flight", "track"):
         _check_weather(args, f"{subject.source} was flown already")
-    result = verify_subject(scenario, subject, fly=not args.no_fly, seed=args.seed, wind=args.wind,
+    seed = 1 if args.flight_seed is None else args.flight_seed
+    result = verify_subject(scenario, subject, fly=not args.no_fly, seed=seed, wind=args.wind,
                             turbulence=args.turbulence, wind_samples=args.wind_samples, require=args.require,
                             workers=args.workers,
                             progress=lambda text: print(f"{scenario.name}: {text}", file=sys.stderr, flush=True))

@@ -326,8 +326,12 @@ def test_every_numeric_option_is_checked_when_parsed(capsys, monkeypatch, argv, 
      "--no-fly judges the subject as given: --wind, --wind-samples apply to a flight"),
     (["batch", "paper-case1", "--algorithms", ","], "--algorithms: expected names separated by commas"),
     (["check", "paper-case1", "--wind-samples", "5", "--require", "0.9"],
-     "--require 0.9 cannot be met with --wind-samples 5: even 5 of 5 feasible gives a 95 % lower bound of 0.57; "
+     "--require 0.9 cannot be met with --wind-samples 5: even 5 of 5 feasible gives a 95 % lower bound of 0.565; "
      "it needs at least 35 draws"),
+    # rounded down: 0.796, which "0.80" would show as the 0.8 asked for
+    (["check", "paper-case1", "--wind-samples", "15", "--require", "0.8"], "lower bound of 0.796; it needs at least 16"),
+    (["verify", "jacksboro", "jacksboro-mission.plan", "--no-fly", "--seed", "3"],
+     "--no-fly judges the subject as given: --seed applies to a flight"),
     (["functions", "--algorithms", " "], "--algorithms: expected names separated by commas"),
 ])
 def test_options_that_would_be_ignored_are_refused_before_any_work(capsys, tmp_path, argv, needle):
@@ -352,6 +356,8 @@ def test_weather_options_for_a_log_already_flown_are_refused(capsys, tmp_path):
     code, _, err = run(capsys, "verify", "paper-case1", str(track), "--turbulence", "light",
                        "--output-dir", str(tmp_path / "out"))
     assert code == 2 and "track.csv was flown already: --turbulence applies to a flight" in err
+    code, _, err = run(capsys, "verify", "paper-case1", str(track), "--seed", "9", "--output-dir", str(tmp_path / "o"))
+    assert code == 2 and "track.csv was flown already: --seed applies to a flight" in err
 
 
 def _no_work(args):

@@ -932,17 +932,24 @@ def _check_choice(value, choices, src: str, name: str):
         raise InputError(f"{src}: {name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
 
 
-def _mission_altitudes(P, ground, altitude):
-    """Per point: the altitude written in the item's frame (param 7), and QGC's ``Altitude`` value."""
-    home_alt = float(ground[0])
-    if altitude == "amsl":
-        return P[:, 2], P[:, 2]
-    if altitude == "relative":
-        return P[:, 2] - home_alt, P[:, 2] - home_alt
-    agl = P[:, 2] - ground
-    if altitude == "terrain":  # QGC's "calculated above terrain": sent as AMSL (frame 0)
-        return P[:, 2], agl
-    return agl, agl  # terrain_frame
+def _measured(z, ground, home: float, reference: str):
+    """Altitudes ``z`` (m AMSL) measured as every writer measures them, elementwise, m.
+
+    ``reference``: ``"amsl"`` as they are, ``"relative"`` above ``home`` (the ground under the
+    start, m AMSL), ``"terrain"`` above the ``ground`` under each point (m AMSL).
+    """
+    if reference == "amsl":
+        return z
+    if reference == "relative":
+        return z - home
+    return z - ground
+
+
+#: What a ``.plan``'s altitude mode measures: param 7 in the item's frame, and QGroundControl's
+#: ``Altitude`` field. QGC's "calculated above terrain" sends AMSL (frame 0) and shows the height
+#: above terrain; frame 10 is above terrain in both.
+_QGC_PARAM7_REFERENCE = {"amsl": "amsl", "relative": "relative", "terrain": "amsl", "terrain_frame": "terrain"}
+_QGC_SHOWN_REFERENCE = {"amsl": "amsl", "relative": "relative", "terrain": "terrain", "terrain_frame": "terrain"}
 
 
 def write_qgc_plan(path: str | os.PathLike, points_xyz, frame, terrain, altitude: str = "amsl", zones=(), circles=(),
@@ -990,7 +997,9 @@ def write_qgc_plan(path: str | os.PathLike, points_xyz, frame, terrain, altitude
     _check_choice(end, ("waypoint", "land", "rtl"), src, "end")
     P, lat, lon = _export_points(points_xyz, frame, src)
     ground = _ground(terrain, P, src)
-    param7, shown = _mission_altitudes(P, ground, altitude)
+    home = float(ground[0])
+    param7 = _measured(P[:, 2], ground, home, _QGC_PARAM7_REFERENCE[altitude])
+    shown = _measured(P[:, 2], ground, home, _QGC_SHOWN_REFERENCE[altitude])
     mode, mav_frame = _QGC_ALT_MODE[altitude], _QGC_FRAME[altitude]
     amsl_shown = altitude in ("terrain", "terrain_frame")
 
@@ -1015,8 +1024,8 @@ def write_qgc_plan(path: str | os.PathLike, points_xyz, frame, terrain, altitude
     items += [item(first + k, NAV_WAYPOINT, k, param7[k], shown[k], P[k, 2]) for k in range(1, len(P))]
     if end == "land":
         g = float(ground[-1])
-        land7 = {"amsl": g, "relative": g - float(ground[0]), "terrain": g, "terrain_frame": 0.0}[altitude]
-        land_shown = {"amsl": g, "relative": g - float(ground[0]), "terrain": 0.0, "terrain_frame": 0.0}[altitude]
+        land7 = _measured(g, g, home, _QGC_PARAM7_REFERENCE[altitude])
+        land_shown = _measured(g, g, home, _QGC_SHOWN_REFERENCE[altitude])
         items.append(item(len(items) + 1, NAV_LAND, len(P) - 1, land7, land_shown, g))
     elif end == "rtl":
         items.append({"autoContinue": True, "command": NAV_RETURN_TO_LAUNCH, "doJumpId": len(items) + 1, "frame": 2,
@@ -1155,7 +1164,8 @@ def write_waypoints(path: str | os.PathLike, points_xyz, frame, terrain, altitud
     P, lat, lon = _export_points(points_xyz, frame, src)
     ground = _ground(terrain, P, src)
     mav_frame = {"amsl": 0, "relative": 3, "terrain": 10}[altitude]
-    alt = {"amsl": P[:, 2], "relative": P[:, 2] - ground[0], "terrain": P[:, 2] - ground}[altitude]
+    home = float(ground[0])
+    alt = _measured(P[:, 2], ground, home, altitude)
 
     def row(index, current, fr, command, la, lo, al, params=("0", "0", "0", "0")):
         return "\t".join([str(index), str(current), str(fr), str(command), *params,
@@ -1169,7 +1179,7 @@ def write_waypoints(path: str | os.PathLike, points_xyz, frame, terrain, altitud
     rows += [row(first + k - 1, 0, mav_frame, NAV_WAYPOINT, lat[k], lon[k], alt[k]) for k in range(1, len(P))]
     if end == "land":
         g = float(ground[-1])
-        land = {"amsl": g, "relative": g - float(ground[0]), "terrain": 0.0}[altitude]
+        land = _measured(g, g, home, altitude)
         rows.append(row(len(rows) - 1, 0, mav_frame, NAV_LAND, lat[-1], lon[-1], land))
     elif end == "rtl":
         rows.append(row(len(rows) - 1, 0, 0, NAV_RETURN_TO_LAUNCH, 0.0, 0.0, 0.0))
@@ -1195,9 +1205,7 @@ def write_geojson_path(path: str | os.PathLike, points_xyz, frame, terrain=None,
         ground = _ground(terrain, P, src)
         if altitude == "relative":
             props["home_altitude"] = float(ground[0])
-            alt = P[:, 2] - ground[0]
-        else:
-            alt = P[:, 2] - ground
+        alt = _measured(P[:, 2], ground, float(ground[0]), altitude)
     coords = [[float(lo), float(la), float(al)] for la, lo, al in zip(lat, lon, alt)]
     doc = {"type": "FeatureCollection",
            "features": [{"type": "Feature", "properties": props,

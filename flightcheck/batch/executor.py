@@ -112,11 +112,16 @@ def start_method() -> str:
     return "spawn"
 
 
-def _die_with_parent(parent_pid: int) -> None:
-    """On Linux, have the kernel kill this worker when the batch process dies (e.g. ``kill -9``)."""
+def die_with_parent(parent_pid: int) -> None:
+    """A child process's initialiser: Ctrl-C left to the parent, and on Linux the kernel kills the child when the parent dies.
+
+    The parent may die by any signal (``kill -9``, a CI timeout's SIGTERM); an orphan left behind
+    would hold the parent's stdout and stderr open, and the job would never end.
+    """
     import ctypes
     import signal
 
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and shuts its children down
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
@@ -127,10 +132,7 @@ def _die_with_parent(parent_pid: int) -> None:
 
 
 def _init_worker(parent_pid: int, scenarios: dict | None, warm: bool, algorithms) -> None:
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and shuts the pool down
-    _die_with_parent(parent_pid)
+    die_with_parent(parent_pid)
     install_scenarios(scenarios or {})
     if warm:
         warm_up(warm_scenario(scenarios), algorithms)

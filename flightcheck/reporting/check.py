@@ -798,7 +798,7 @@ def _figure_pngs(figs) -> list[bytes]:
     Python threads) or a second core, all are drawn here. A busy second core costs only the
     fork (a few tens of milliseconds), so the load is not asked.
     """
-    from flightcheck.batch.executor import start_method
+    from flightcheck.batch.executor import die_with_parent, start_method
 
     if len(figs) < 3 or _cores() < 2 or start_method() != "fork":
         return [F.png_bytes(make(), dpi=REPORT_DPI) for _, make, _ in figs]
@@ -807,7 +807,8 @@ def _figure_pngs(figs) -> list[bytes]:
 
     _RENDERING[:] = figs
     try:
-        with cf.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as helper:
+        with cf.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"), initializer=die_with_parent,
+                                    initargs=(os.getpid(),)) as helper:
             theirs = {i: helper.submit(_render, i) for i in range(1, len(figs), 2)}
             mine = {i: _render(i) for i in range(0, len(figs), 2)}
             return [mine[i] if i in mine else theirs[i].result() for i in range(len(figs))]

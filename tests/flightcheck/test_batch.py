@@ -478,3 +478,44 @@ def test_a_resumed_batch_records_each_session_and_says_when_the_code_changed(tmp
     assert [e["code"] for e in sessions] == [session["code"], "0123456789ab"]
     assert any("recorded by other code" in line for line in said)
     assert "with different code" in (out / "report.md").read_text()
+
+
+def _running(pid: int) -> bool:
+    try:
+        return "zombie" not in Path(f"/proc/{pid}/status").read_text(errors="replace")
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_a_helper_process_dies_with_its_parent(tmp_path):
+    # the report's figure helper and the batch workers start with die_with_parent: a parent
+    # killed by a CI timeout must not leave a child holding its stdout open
+    pid_file = tmp_path / "child.pid"
+    script = f"""
+import concurrent.futures as cf, multiprocessing, os, time
+from flightcheck.batch.executor import die_with_parent
+
+def sleep_long(path):
+    open(path, "w").write(str(os.getpid()))
+    time.sleep(60)
+
+with cf.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"), initializer=die_with_parent,
+                            initargs=(os.getpid(),)) as pool:
+    pool.submit(sleep_long, {str(pid_file)!r}).result()
+"""
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 30
+        while not pid_file.exists() or not pid_file.read_text():
+            assert time.monotonic() < deadline and proc.poll() is None, proc.stderr.read()
+            time.sleep(0.01)
+        child = int(pid_file.read_text())
+        proc.send_signal(signal.SIGTERM)
+        proc.communicate(timeout=10)  # EOF on the pipes: no child holds them open
+        deadline = time.monotonic() + 10
+        while _running(child):
+            assert time.monotonic() < deadline, "the child outlived its parent"
+            time.sleep(0.01)
+    finally:
+        proc.kill()

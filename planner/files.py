@@ -10,20 +10,52 @@ import tempfile
 from pathlib import Path
 
 
+#: Paths that name an open stream of this process rather than a file: written to as they are.
+_STREAM_PREFIXES = ("/dev/stdout", "/dev/stderr", "/dev/fd/", "/proc/self/fd/")
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     """Write ``data`` to ``path`` so that readers see the old file or the whole new one.
 
     A symbolic link is followed: the file it points to is replaced and the link stays. A path
-    that is not a regular file (``/dev/stdout``, a named pipe) is written to as it is, since it
-    cannot be replaced.
+    that is not a regular file (a named pipe, ``/dev/null``) is written to as it is, since it
+    cannot be replaced; ``/dev/stdout`` and ``/dev/stderr`` (and ``/dev/fd/N``) are appended to,
+    so that a pipe or a ``>> log`` redirection receives the data after what was printed.
+
+    Raises
+    ------
+    InputError
+        One line naming the file when it cannot be written (no space left, read-only, no
+        permission); no temporary file is left behind.
     """
+    from planner.errors import InputError
+
     path = Path(path)
-    target = Path(os.path.realpath(path))
-    if target.exists() and not target.is_file():
-        with open(path, "wb") as f:
-            f.write(data)
-        return path
-    target.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        if str(path).startswith(_STREAM_PREFIXES):
+            import sys
+
+            for stream in (sys.stdout, sys.stderr):
+                stream.flush()
+            with open(path, "ab") as f:
+                f.write(data)
+            return path
+        target = Path(os.path.realpath(path))
+        if target.exists() and not target.is_file():
+            with open(path, "wb") as f:
+                f.write(data)
+            return path
+        target.parent.mkdir(parents=True, exist_ok=True)
+        _replace(target, data)
+    except InputError:
+        raise
+    except OSError as exc:
+        raise InputError(f"{path}: cannot write ({exc.strerror or exc})") from None
+    return path
+
+
+def _replace(target: Path, data: bytes) -> None:
+    """Write ``data`` to a temporary file beside ``target``, then rename it over ``target``."""
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
         with os.fdopen(fd, "wb") as f:
@@ -38,7 +70,6 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
         except FileNotFoundError:
             pass
         raise
-    return path
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:

@@ -28,3 +28,31 @@ def test_a_dangling_link_gets_its_file_and_a_stream_is_written_as_it_is(tmp_path
         assert os.read(reader, 100) == b"through"
     finally:
         os.close(reader)
+
+
+def test_a_file_that_cannot_be_written_is_one_line_naming_it_and_leaves_nothing(tmp_path):
+    import pytest
+
+    from planner.errors import InputError
+
+    with pytest.raises(InputError, match=r"^/dev/full: cannot write \(No space left on device\)$"):
+        atomic_write_text("/dev/full", "x" * 100_000)
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    with pytest.raises(InputError, match="cannot write"):
+        atomic_write_text(blocked / "out.json", "{}")  # a folder that is a file
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def test_standard_output_is_appended_to_as_a_pipe_or_a_redirection_receives_it(tmp_path):
+    import subprocess
+    import sys
+
+    log = tmp_path / "app.log"
+    log.write_text("earlier\n")
+    code = "from planner.files import atomic_write_text; print('said', flush=True); atomic_write_text('/dev/stdout', 'written\\n')"
+    with open(log, "a") as out:  # a shell's >> app.log
+        subprocess.run([sys.executable, "-c", code], stdout=out, check=True)
+    assert log.read_text() == "earlier\nsaid\nwritten\n"
+    piped = subprocess.run([sys.executable, "-c", code], stdout=subprocess.PIPE, check=True)
+    assert piped.stdout == b"said\nwritten\n"

@@ -92,6 +92,8 @@ def _int_list(text: str) -> list[int]:
         raise argparse.ArgumentTypeError(f"expected comma-separated integers such as 30,50, got {text!r}") from None
     if not values or min(values) <= 0 or max(values) > MAX_DIM:
         raise argparse.ArgumentTypeError(f"expected integers in [1, {MAX_DIM}] such as 30,50, got {text!r}")
+    if len(set(values)) < len(values):
+        raise argparse.ArgumentTypeError(f"expected each dimension once, got {text!r}")
     return values
 
 

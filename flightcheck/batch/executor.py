@@ -22,8 +22,7 @@ from flightcheck.batch.runner import install_scenarios, run_task, warm_up
 from planner.errors import InputError
 
 __all__ = ["DASK_CONNECT_TIMEOUT", "START_METHOD_ENV", "check_scheduler", "dask_executor", "default_workers",
-           "local_executor",
-           "run_tasks", "start_method", "warm_scenario"]
+           "die_with_parent", "local_executor", "run_tasks", "start_method", "warm_scenario"]
 
 #: Seconds to wait for a Dask scheduler to answer.
 DASK_CONNECT_TIMEOUT = 10.0
@@ -79,12 +78,28 @@ def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callabl
             done, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
             for fut in done:
                 task = running.pop(fut)
-                on_records(task, fut.result())
+                try:
+                    records = fut.result()
+                except BaseException as exc:
+                    if _worker_lost(exc):
+                        raise InputError(f"a worker was lost mid-batch ({type(exc).__name__}: killed, out of memory "
+                                         f"or its node gone?); the runs done so far are kept: run the same command "
+                                         f"with --resume to go on") from None
+                    raise
+                on_records(task, records)
                 submit_next()
     except BaseException:
         for fut in running:
             fut.cancel()
         raise
+
+
+def _worker_lost(exc: BaseException) -> bool:
+    """Whether a task failed because its worker went away, not because of what it computed."""
+    # distributed's KilledWorker by name: importing distributed costs a local batch half a second
+    from concurrent.futures.process import BrokenProcessPool
+
+    return isinstance(exc, (cf.CancelledError, BrokenProcessPool)) or type(exc).__name__ == "KilledWorker"
 
 
 def start_method() -> str:
@@ -225,7 +240,7 @@ def check_scheduler(address: str) -> None:
 
     try:
         asyncio.run(handshake())
-    except (OSError, asyncio.TimeoutError, ValueError) as exc:
+    except Exception as exc:  # another service's bytes read as a message header: any error, even a MemoryError
         raise InputError(f"{address} accepts connections but did not answer as a Dask scheduler within "
                          f"{DASK_CONNECT_TIMEOUT:g} s ({type(exc).__name__}); expected tcp://HOST:PORT of a "
                          f"`dask scheduler`") from None
@@ -258,9 +273,15 @@ def dask_executor(address: str, scenarios: dict | None = None, algorithms=None):
         raise InputError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from None
     try:
         client = Client(address, timeout=DASK_CONNECT_TIMEOUT, set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise InputError(f"cannot connect to the Dask scheduler at {address}: {exc}") from None
+    except Exception as exc:  # a service that is not Dask answers with anything, even a 3 EiB message length
+        raise InputError(f"cannot connect to the Dask scheduler at {address}: {type(exc).__name__}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else 'no answer a Dask scheduler gives'}") from None
     try:
+        try:
+            client.wait_for_workers(1, timeout=DASK_CONNECT_TIMEOUT)
+        except TimeoutError:
+            raise InputError(f"the Dask scheduler at {address} has no workers after {DASK_CONNECT_TIMEOUT:g} s; start "
+                             f"some with 'dask worker {address}'") from None
         client.run(warm_up, warm_scenario(scenarios), algorithms)
         # a list of one, so that the table travels as one piece (scatter splits a dict by key)
         table = client.scatter([scenarios], broadcast=True)[0] if scenarios else None

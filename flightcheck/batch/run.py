@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import time
@@ -79,10 +80,55 @@ def _say(log, tasks, skipped, store, where) -> None:
 
 def _run(tasks, kind: str, out: Path, manifest: dict, *, workers, scheduler, resume, progress, log,
          scenarios=None) -> tuple:
-    algorithms = manifest["algorithms"]
+    """Run the ``tasks`` of a batch into ``out``, holding its lock: ``(records, computed, skipped, wall)``."""
     if scheduler is not None:
         check_scheduler(scheduler)
     out.mkdir(parents=True, exist_ok=True)
+    with _only_writer(out):
+        return _run_locked(tasks, kind, out, manifest, workers=workers, scheduler=scheduler, resume=resume,
+                           progress=progress, log=log, scenarios=scenarios)
+
+
+#: The file a batch holds locked while it writes into its folder.
+LOCK_FILE = ".flightcheck.lock"
+
+
+@contextlib.contextmanager
+def _only_writer(out: Path):
+    """Hold ``out``'s lock file for the duration, or an :class:`InputError` when another batch holds it.
+
+    Two batches writing into one folder would record every run twice, and one session's
+    settings would be lost. ``flock`` is released by the kernel when the holder dies, so a
+    killed batch never leaves the folder locked.
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX: no lock
+        yield
+        return
+    path = out / LOCK_FILE
+    try:
+        handle = open(path, "a+", encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"{path}: cannot write ({exc.strerror or exc})") from None
+    with handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.seek(0)
+            holder = handle.read().strip() or "another process"
+            raise InputError(f"{out}: another batch is writing into this folder ({holder}); wait for it to end or "
+                             f"choose another --output-dir") from None
+        handle.seek(0)
+        handle.truncate()
+        handle.write(f"pid {os.getpid()}")
+        handle.flush()
+        yield
+
+
+def _run_locked(tasks, kind: str, out: Path, manifest: dict, *, workers, scheduler, resume, progress, log,
+                scenarios) -> tuple:
+    algorithms = manifest["algorithms"]
     check_manifest(out, manifest, resume)
     # every session that added records, and the code it ran: a resumed batch may mix versions
     manifest["sessions"] = _earlier_sessions(out) if resume else []
@@ -333,6 +379,9 @@ def run_function_batch(
     dims = [int(n) for n in dims]
     if not dims or min(dims) <= 0:
         raise InputError(f"dims must be positive integers, got {dims}")
+    repeated = sorted({n for n in dims if dims.count(n) > 1})
+    if repeated:  # each run would be done and counted twice
+        raise InputError(f"dims: {', '.join(map(str, repeated))} given more than once, got {dims}")
     variants = list(dict.fromkeys(variants))
     for v in variants:
         if v not in ("plain", "shifted"):

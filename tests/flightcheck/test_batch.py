@@ -1,5 +1,6 @@
 """Batch runs: seeds from the key, identical results on 1 and 2 processes and on Dask, crash-safe store, resume, reports."""
 
+import concurrent.futures as cf
 import json
 import os
 import signal
@@ -187,6 +188,73 @@ def test_an_unreachable_scheduler_is_an_input_error_before_anything_is_written(t
             run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), out, write_report=False,
                       scheduler=address)
     assert not out.exists()
+
+
+@pytest.mark.dask
+def test_a_service_that_is_not_dask_is_an_input_error(tmp_path, monkeypatch):
+    import socket
+    import threading
+
+    monkeypatch.setattr(batch.executor, "DASK_CONNECT_TIMEOUT", 1.0)
+    with socket.socket() as listener:  # an SSH server's greeting, read as a message length of exabytes
+        listener.bind(("127.0.0.1", 0))
+        listener.listen()
+
+        def greet():
+            for _ in range(3):
+                try:
+                    conn, _ = listener.accept()
+                except OSError:
+                    return
+                conn.sendall(b"SSH-2.0-OpenSSH_9.6\r\n")
+
+        threading.Thread(target=greet, daemon=True).start()
+        address = f"tcp://127.0.0.1:{listener.getsockname()[1]}"
+        with pytest.raises(InputError, match=f"{address} accepts connections but did not answer as a Dask scheduler"):
+            run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), tmp_path / "out",
+                      write_report=False, scheduler=address)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.dask
+def test_a_scheduler_without_workers_is_an_input_error(tmp_path, monkeypatch):
+    from distributed import LocalCluster
+
+    monkeypatch.setattr(batch.executor, "DASK_CONNECT_TIMEOUT", 1.0)
+    with LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster:
+        with pytest.raises(InputError, match="has no workers after 1 s; start some with 'dask worker"):
+            run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), tmp_path / "out",
+                      write_report=False, scheduler=cluster.scheduler_address)
+
+
+def test_a_second_batch_into_a_folder_being_written_is_refused(tmp_path):
+    import fcntl
+
+    out = tmp_path / "out"
+    out.mkdir()
+    with open(out / batch.run.LOCK_FILE, "w") as holder:  # as a running batch holds it
+        holder.write("pid 4242")
+        holder.flush()
+        fcntl.flock(holder, fcntl.LOCK_EX)
+        with pytest.raises(InputError, match=r"another batch is writing into this folder \(pid 4242\)"):
+            run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), out, write_report=False)
+    assert not (out / "results.jsonl").exists()
+    # the holder gone (a killed batch's lock goes with it), the folder is free
+    res = run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), out, write_report=False)
+    assert res.computed == 1
+
+
+def test_a_worker_lost_mid_batch_says_to_resume():
+    from concurrent.futures.process import BrokenProcessPool
+
+    class Lost(cf.Executor):
+        def submit(self, fn, *args):
+            fut = cf.Future()
+            fut.set_exception(BrokenProcessPool("A process in the process pool was terminated abruptly"))
+            return fut
+
+    with pytest.raises(InputError, match="a worker was lost mid-batch .*run the same command with --resume"):
+        batch.executor.run_tasks(Lost(), ["task"], lambda task, records: None)
 
 
 # ----------------------------------------------------------------------------- store and resume
@@ -519,3 +587,11 @@ with cf.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"), i
             time.sleep(0.01)
     finally:
         proc.kill()
+
+
+def test_a_dimension_given_twice_is_refused(tmp_path):
+    from flightcheck.batch import run_function_batch
+
+    with pytest.raises(InputError, match=r"dims: 2 given more than once"):
+        run_function_batch(dims=(2, 2), runs=1, output_dir=tmp_path / "out")
+    assert not (tmp_path / "out").exists()

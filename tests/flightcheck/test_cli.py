@@ -333,6 +333,7 @@ def test_every_numeric_option_is_checked_when_parsed(capsys, monkeypatch, argv, 
     (["verify", "jacksboro", "jacksboro-mission.plan", "--no-fly", "--seed", "3"],
      "--no-fly judges the subject as given: --seed applies to a flight"),
     (["functions", "--algorithms", " "], "--algorithms: expected names separated by commas"),
+    (["functions", "--dims", "2,2"], "argument --dims: expected each dimension once, got '2,2'"),
 ])
 def test_options_that_would_be_ignored_are_refused_before_any_work(capsys, tmp_path, argv, needle):
     code, _, err = run(capsys, *argv, "--output-dir", str(tmp_path / "out"))

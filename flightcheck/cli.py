@@ -352,6 +352,9 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # --help
         return exc.code if isinstance(exc.code, int) else EXIT_INTERNAL
     except Exception as exc:  # a bug, not a verdict: never exit 1 for it
+        if _interrupted(exc):
+            print("flightcheck: interrupted", file=sys.stderr)
+            return 130
         if debug:
             import traceback
 
@@ -359,6 +362,17 @@ def main(argv: list[str] | None = None) -> int:
         hint = "the traceback is above" if debug else "run with --debug for the traceback"
         print(f"flightcheck: internal error: {type(exc).__name__}: {_one_line(str(exc))} ({hint})", file=sys.stderr)
         return EXIT_INTERNAL
+
+
+def _interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` stands for a Ctrl-C: an extension (JSBSim's loader) turns one inside it into a SystemError."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 def _one_line(text: str) -> str:

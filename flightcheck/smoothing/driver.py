@@ -8,7 +8,10 @@ A failure is a :class:`~flightcheck.smoothing.SmoothResult` with a status, never
 
 from __future__ import annotations
 
+import contextlib
 import math
+import signal
+import threading
 import time
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
@@ -74,6 +77,32 @@ class _Solve:
     duration: float  # T, s; nan without a trajectory
 
 
+@contextlib.contextmanager
+def _ctrl_c_kept():
+    """Raise the Ctrl-C that arrives during an IPOPT solve once the solve returns.
+
+    CasADi stops the solve at Ctrl-C but catches the KeyboardInterrupt itself and reports a
+    failed solve, which the driver would repair and go on from. Off the main thread (a Dask
+    worker's) signals are not delivered, and nothing is changed.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pressed = []
+
+    def on_interrupt(signum, frame):
+        pressed.append(signum)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, on_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if pressed:
+        raise KeyboardInterrupt
+
+
 def _solve(setup: _Setup, n: int, margins: Margins, dense_geometry: bool, remaining: float,
            warm: Trajectory | None) -> _Solve:
     """Build the NLP on ``n`` intervals, solve it from ``warm`` (or the guess), sample at ``dt`` and check.
@@ -89,7 +118,8 @@ def _solve(setup: _Setup, n: int, margins: Margins, dense_geometry: bool, remain
                   dense_geometry, {**setup.ipopt_options, "max_wall_time": wall})
     x0 = _start_point(prob, ref, warm)
     t0 = time.perf_counter()
-    sol = prob.solver(x0=x0, lbx=prob.lbx, ubx=prob.ubx, lbg=prob.lbg, ubg=prob.ubg)
+    with _ctrl_c_kept():
+        sol = prob.solver(x0=x0, lbx=prob.lbx, ubx=prob.ubx, lbg=prob.lbg, ubg=prob.ubg)
     t_solve = time.perf_counter() - t0
     stats = prob.solver.stats()
     status = str(stats.get("return_status", "unknown"))

@@ -492,3 +492,17 @@ def test_the_version_every_report_records_is_the_installed_package_s():
     import flightcheck
 
     assert flightcheck.__version__ == version("flightcheck")
+
+
+def test_a_ctrl_c_an_extension_turned_into_a_system_error_exits_130(capsys, monkeypatch):
+    import flightcheck.cli as cli
+
+    def interrupted_in_an_extension(args):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            raise SystemError("<cyfunction FGFDMExec.load_model> returned a result with an exception set") from None
+
+    monkeypatch.setitem(cli._COMMANDS, "scenarios", interrupted_in_an_extension)
+    code, _, err = run(capsys, "scenarios")
+    assert code == 130 and err.strip() == "flightcheck: interrupted"

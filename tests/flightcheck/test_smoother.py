@@ -335,3 +335,26 @@ def test_the_old_module_warns_and_still_exposes_smooth():
     with pytest.warns(DeprecationWarning, match="flightcheck.smoothing"):
         old = importlib.import_module("flightcheck.smoother")
     assert old.smooth is smooth and old.read_plan is read_plan
+
+
+def test_a_ctrl_c_during_an_ipopt_solve_is_raised_when_the_solve_returns():
+    import os
+    import signal
+    import threading
+
+    import casadi as ca
+
+    from flightcheck.smoothing.driver import _ctrl_c_kept
+
+    # CasADi stops IPOPT at Ctrl-C and swallows the KeyboardInterrupt, reporting a failed solve
+    n = 400_000
+    x = ca.MX.sym("x", n)
+    solver = ca.nlpsol("slow", "ipopt", {"x": x, "f": ca.sumsqr(x[1:] - x[:-1] ** 2) + ca.sumsqr(1 - x)},
+                       {"ipopt.print_level": 0, "print_time": 0, "ipopt.tol": 1e-30, "ipopt.max_iter": 100000})
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+    with pytest.raises(KeyboardInterrupt):
+        with _ctrl_c_kept():
+            timer.start()
+            solver(x0=0.5)
+    assert solver.stats()["return_status"] == "NonIpopt_Exception_Thrown"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

@@ -143,15 +143,21 @@ def _timings(stages) -> dict:
     return {keys[s.name]: s.time_s for s in stages}
 
 
-def _fly(scenario, trajectory, limits, seeds, steady, level, wind_samples, require, workers, say):
-    """The fly stage of a run: one flight, or a wind study of ``wind_samples`` draws; ``(Stage or None, WindStudy or None)``."""
+def _fly(scenario, trajectory, limits, seeds, steady, level, wind_samples, require, workers, say, speed_from=None):
+    """The fly stage of a run: one flight, or a wind study of ``wind_samples`` draws; ``(Stage or None, WindStudy or None)``.
+
+    ``speed_from`` names where the cruise speed came from when not the scenario's ``[flight]``
+    (a mission's ``DO_CHANGE_SPEED``), for the message of a trajectory too long to fly.
+    """
     if trajectory is None:
         return None, None
     from flightcheck.trajectory import check_flight_time
 
     # a slip such as a cruise speed of 0.01 m/s: hours to simulate and a report too large to draw
-    check_flight_time(trajectory, f"{scenario.source}: the smoothed trajectory (at [flight].cruise_speed "
-                                  f"{scenario.flight.cruise_speed:g} m/s)")
+    speed = scenario.flight.cruise_speed
+    check_flight_time(trajectory, f"{speed_from}: the smoothed trajectory (at the mission's DO_CHANGE_SPEED "
+                                  f"{speed:g} m/s)" if speed_from else
+                      f"{scenario.source}: the smoothed trajectory (at [flight].cruise_speed {speed:g} m/s)")
     if wind_samples == 1:
         say(f"flying {trajectory.duration:.0f} s of trajectory in JSBSim")
         return fly_stage(scenario, trajectory, limits, wind=steady, turbulence=level, rng=seeds.gusts), None
@@ -230,7 +236,8 @@ def verify_subject(scenario, subject, *, fly: bool = True, seed: int = 1, wind=N
             smoothed = smooth_stage(scenario, P, limits)
             stages.append(smoothed)
             smoothing, trajectory = smoothed.output, smoothed.output.trajectory
-        flown, study = _fly(scenario, trajectory, limits, seeds, steady, level, wind_samples, require, workers, say)
+        flown, study = _fly(scenario, trajectory, limits, seeds, steady, level, wind_samples, require, workers, say,
+                            speed_from=None if subject.speed is None else subject.source)
         if flown is not None:
             stages.append(flown)
     verdicts = {s.name: s.verdict for s in stages if s.verdict is not None}

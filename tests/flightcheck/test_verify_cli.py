@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 import shutil
@@ -12,6 +13,7 @@ import pytest
 
 from flightcheck import missions
 from flightcheck.cli import main
+from flightcheck.limits import FlightLimits
 from flightcheck.subject import builtin_subject, load_subject
 from planner.scenario import Scenario
 from planner.zones import Zone
@@ -139,15 +141,20 @@ def test_a_mission_comes_back_with_its_altitudes_measured_as_it_measured_them(tm
     np.testing.assert_allclose(load_subject(tmp_path / "out" / "mission.plan", site).points, P, atol=0.01)
 
 
-def test_a_mission_is_judged_at_its_own_speed_and_written_back_with_it(tmp_path, capsys):
+def _mission_at(speed: float, path):
+    """The built-in mission with a ``DO_CHANGE_SPEED`` to ``speed`` m/s after its take-off, written to ``path``."""
     doc = json.loads(builtin_subject(MISSION).read_text())
     items = doc["mission"]["items"]
-    items.insert(1, {"autoContinue": True, "command": 178, "doJumpId": 2, "frame": 2, "params": [1, 4.0, -1, 0, 0, 0, 0],
-                     "type": "SimpleItem"})
+    items.insert(1, {"autoContinue": True, "command": 178, "doJumpId": 2, "frame": 2,
+                     "params": [1, speed, -1, 0, 0, 0, 0], "type": "SimpleItem"})
     for k, it in enumerate(items):
         it["doJumpId"] = k + 1
-    slow = tmp_path / "slow.plan"
-    slow.write_text(json.dumps(doc))
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_a_mission_is_judged_at_its_own_speed_and_written_back_with_it(tmp_path, capsys):
+    slow = _mission_at(4.0, tmp_path / "slow.plan")
     code, out, err = run(["verify", SITE, slow, "--no-fly", "--output-dir", tmp_path / "out"], capsys)
     assert code == 0, err
     assert "flown at the mission's own speed, 4 m/s (DO_CHANGE_SPEED), not [flight].cruise_speed" in out
@@ -155,6 +162,24 @@ def test_a_mission_is_judged_at_its_own_speed_and_written_back_with_it(tmp_path,
     assert verdict["aircraft"]["cruise_speed"] == 4.0
     back = json.loads((tmp_path / "out" / "mission.plan").read_text())["mission"]["items"]
     assert [it["params"][1] for it in back if it["command"] == 178] == [4.0]
+
+
+def test_a_mission_faster_than_the_aircraft_says_the_speed_it_is_flown_at(tmp_path, capsys):
+    site = Scenario.load(SITE, endpoints=False)
+    notes = load_subject(_mission_at(30.0, tmp_path / "fast.plan"), site).notes
+    flown = FlightLimits.of(site.with_(flight=dataclasses.replace(site.flight, cruise_speed=30.0))).cruise_speed
+    assert flown < 30.0
+    assert any(n.startswith(f"the mission asks for 30 m/s (DO_CHANGE_SPEED), more than the aircraft's envelope lets "
+                            f"it track: flown at {flown:.1f} m/s") for n in notes)
+
+
+@pytest.mark.casadi
+def test_a_mission_too_slow_to_fly_names_the_mission_not_the_site(tmp_path, capsys):
+    crawl = _mission_at(0.01, tmp_path / "crawl.plan")
+    code, _, err = run(["verify", SITE, crawl, "--output-dir", tmp_path / "out"], capsys)
+    assert code == 2
+    assert err.strip().splitlines()[-1].startswith(f"flightcheck: error: {crawl}: the smoothed trajectory (at the mission's DO_CHANGE_SPEED "
+                          f"0.01 m/s): lasts"), err
 
 
 @pytest.mark.slow

@@ -406,7 +406,10 @@ def verdict_document(scenario, result: CheckResult) -> dict:
 
 
 def write_outputs(scenario, result: CheckResult, output_dir) -> dict[str, Path]:
-    """Write ``plan.json``, ``trajectory.csv``, ``flight.csv``, ``verdict.json`` and ``report.html``.
+    """Write ``plan.json``, ``trajectory.csv``, ``flight.csv``, ``report.html`` and ``verdict.json``, that one last.
+
+    An earlier run's ``verdict.json`` and ``report.html`` are removed first, so a folder with a
+    ``verdict.json`` holds a whole run.
 
     With a geo frame also ``mission.plan`` (QGroundControl: the path, with the scenario's zones
     and no-fly cylinders as its geofence) and ``flight.geojson`` (the flown track, a LineString of
@@ -419,6 +422,10 @@ def write_outputs(scenario, result: CheckResult, output_dir) -> dict[str, Path]:
         scenario = result.scenario
     out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
+    # an earlier run's verdict goes first and this run's comes last: a write cut short (Ctrl-C, a
+    # full disk) leaves no verdict beside files of another run, never the old one passing for this
+    for name in ("verdict.json", "report.html"):
+        (out / name).unlink(missing_ok=True)
     files = {} if result.plan is None else {"plan": write_plan(out / "plan.json", scenario, result.plan)}
     if result.smoothing is not None and result.smoothing.trajectory is not None:
         files["trajectory"] = result.smoothing.trajectory.write_csv(out / "trajectory.csv")
@@ -456,8 +463,8 @@ def write_outputs(scenario, result: CheckResult, output_dir) -> dict[str, Path]:
             import sys
 
             print(f"flightcheck: note: not written for the ground station: {exc}", file=sys.stderr)
-    files["verdict"] = atomic_write_json(out / "verdict.json", verdict_document(scenario, result))
     files["report"] = atomic_write_text(out / "report.html", check_report_html(scenario, result))
+    files["verdict"] = atomic_write_json(out / "verdict.json", verdict_document(scenario, result))
     # not removed (the folder may hold the very file judged), but not left to pass for this run's
     stale = [name for name in OUTPUT_FILES if (out / name).exists() and out / name not in files.values()]
     if stale:

@@ -326,6 +326,17 @@ def test_the_report_of_a_real_check_has_its_banner_limits_and_figures(tmp_path):
     assert names == {"clearance", "ceiling", "max_climb", "max_turn", "speed", "tilt", "saturation", "energy",
                      "goal"} | {f"threat T{k}" for k in range(len(sc.threats))}
     assert json.loads(files["verdict"].read_text())["limits"] == result.verdict.to_dict()["limits"]
+    # a later run cut short while its report is drawn leaves no verdict, not this run's beside its files
+    import flightcheck.reporting.check as report_module
+
+    def cut_short(*args):
+        raise KeyboardInterrupt
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(report_module, "check_report_html", cut_short)
+        with pytest.raises(KeyboardInterrupt):
+            write_outputs(sc, result, tmp_path)
+    assert not (tmp_path / "verdict.json").exists() and not (tmp_path / "report.html").exists()
 
 
 def test_zones_are_drawn_with_their_holes_on_the_map_and_in_the_profile():

@@ -39,7 +39,7 @@ def _number(name: str, cast=int, positive: bool = True, hi=None, lo=None, unit: 
         low, low_ok = 0, (lambda v: v >= 0)
     if hi is not None:
         left = "" if str(low).startswith("(") else "["
-        kind = f"{noun} in {left}{low}, {hi:g}]"
+        kind = f"{noun} in {left}{low}, {hi if cast is int else format(hi, 'g')}]"
     elif lo is None and positive:
         kind = "a positive integer" if cast is int else "a positive number"
     else:
@@ -66,6 +66,10 @@ MAX_RUNS = 100_000
 MAX_DIM = 10_000
 MAX_WORKERS = 1_024
 MAX_WIND_SAMPLES = 10_000
+#: Iterations and evaluations of one run: far beyond any study (the paper's are 200 and 6 000), and
+#: a slip of digits would otherwise run for ever.
+MAX_ITERATIONS = 10_000_000
+MAX_NFEV = 10_000_000_000
 #: Sampling step of a smoothed trajectory, s.
 DT_RANGE = (0.001, 10.0)
 
@@ -97,6 +101,13 @@ def _int_list(text: str) -> list[int]:
     return values
 
 
+def _path(text: str) -> Path:
+    """An argparse type: a path, not empty (``Path("")`` is the current folder: an unset variable in a script)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"expected a file or folder name, got {text!r}")
+    return Path(text)
+
+
 def _vector3(text: str) -> tuple[float, float, float]:
     try:
         values = tuple(float(t) for t in text.split(","))
@@ -120,27 +131,27 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--algorithm", default="default", help="default (SCHHO, then coarse-to-fine CMA-ES refinement and retries; see README), or one optimizer alone: schho (the paper's method), hho, pso, sca, woa, cmaes")
     pl.add_argument("--seed", type=_number("--seed", positive=False), default=1, help="random seed of the run (default 1)")
     pl.add_argument("--pop-size", type=_number("--pop-size", hi=MAX_POP_SIZE), default=30, help="population size N (default 30)")
-    pl.add_argument("--iterations", type=_number("--iterations"), default=None,
+    pl.add_argument("--iterations", type=_number("--iterations", hi=MAX_ITERATIONS), default=None,
                     help="iteration limit T (default 200, or unlimited when --max-nfev is given)")
-    pl.add_argument("--max-nfev", type=_number("--max-nfev"), default=None, help="exact evaluation budget")
+    pl.add_argument("--max-nfev", type=_number("--max-nfev", hi=MAX_NFEV), default=None, help="exact evaluation budget")
     pl.add_argument("--encoding", default=None, help="cartesian, line or spherical (default: the scenario's)")
-    pl.add_argument("--output", type=Path, default=None, help="write plan.json here")
+    pl.add_argument("--output", type=_path, default=None, help="write plan.json here")
 
     ck = sub.add_parser("check", help="the main job: plan, smooth, fly in JSBSim and verify the flown track")
     ck.add_argument("scenario", help="built-in name or a scenario .toml file")
     ck.add_argument("--algorithm", default="default", help="default (SCHHO, then coarse-to-fine CMA-ES refinement and retries; see README), or one optimizer alone: schho (the paper's method), hho, pso, sca, woa, cmaes")
     ck.add_argument("--seed", type=_number("--seed", positive=False), default=1, help="seed of the run: the planner uses it, the gusts a child of it (default 1)")
-    ck.add_argument("--output-dir", type=Path, default=Path("flightcheck-out"),
+    ck.add_argument("--output-dir", type=_path, default=Path("flightcheck-out"),
                     help="where plan.json, trajectory.csv, flight.csv, verdict.json, report.html go")
     _weather_options(ck)
 
     vf = sub.add_parser("verify", help="judge a mission, plan, trajectory or flown log you bring, with no planning")
     vf.add_argument("scenario", help="built-in name or a scenario .toml file")
-    vf.add_argument("subject", type=Path,
+    vf.add_argument("subject", type=_path,
                     help="a mission (QGroundControl .plan, Mission Planner .waypoints, GeoJSON LineString), a plan.json, "
                          "a trajectory CSV (t,x,y,z,vx,vy,vz), a flight.csv, a PX4 .ulg log, or a CSV of t and x,y,z "
                          "or lat,lon,alt as flown")
-    vf.add_argument("--output-dir", type=Path, default=Path("flightcheck-out"),
+    vf.add_argument("--output-dir", type=_path, default=Path("flightcheck-out"),
                     help="where verdict.json, report.html and the trajectory and flight go")
     vf.add_argument("--no-fly", action="store_true",
                     help="judge a path or trajectory as given: do not smooth or fly it")
@@ -151,7 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ex = sub.add_parser("export", help="write a plan.json's path as a ground-station mission, GeoJSON or KML")
     ex.add_argument("scenario", help="a scenario with a geo frame (a georeferenced DEM or [geo].crs)")
-    ex.add_argument("plan", type=Path, help="plan.json (from `flightcheck plan` or `check`)")
+    ex.add_argument("plan", type=_path, help="plan.json (from `flightcheck plan` or `check`)")
     ex.add_argument("--format", choices=EXPORT_FORMATS, required=True,
                     help="qgc: QGroundControl .plan with the scenario's zones as geofence; waypoints: Mission "
                          "Planner; geojson: a LineString of [lon, lat, alt], alt as --altitude says (AMSL by "
@@ -165,13 +176,13 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--end", choices=("waypoint", "land", "rtl"), default="waypoint",
                     help="how a qgc or waypoints mission ends: hold at the last waypoint, land there, or return "
                          "to launch; default waypoint")
-    ex.add_argument("--output", type=Path, required=True, help="the file to write")
+    ex.add_argument("--output", type=_path, required=True, help="the file to write")
 
     sm = sub.add_parser("smooth", help="smooth a plan into a flyable trajectory (CasADi + IPOPT)")
     sm.add_argument("scenario", help="built-in name or a scenario .toml file")
-    sm.add_argument("plan", type=Path, help="plan.json (from `flightcheck plan`) whose waypoints start and end on the "
+    sm.add_argument("plan", type=_path, help="plan.json (from `flightcheck plan`) whose waypoints start and end on the "
                                             "scenario's start and goal")
-    sm.add_argument("--output", type=Path, default=None,
+    sm.add_argument("--output", type=_path, default=None,
                     help="write the trajectory here: CSV t,x,y,z,vx,vy,vz,ax,ay,az (or JSON if the name ends in .json)")
     sm.add_argument("--dt", type=_number("--dt", float, lo=DT_RANGE[0], hi=DT_RANGE[1], unit="s"), default=0.1, help="sampling step, s (default 0.1)")
     sm.add_argument("--max-repairs", type=_number("--max-repairs", positive=False), default=3,
@@ -179,10 +190,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     fl = sub.add_parser("fly", help="fly a trajectory CSV in JSBSim and verify the flown track")
     fl.add_argument("scenario", help="built-in name or a scenario .toml file")
-    fl.add_argument("trajectory", type=Path,
+    fl.add_argument("trajectory", type=_path,
                     help="trajectory CSV (at least t,x,y,z; velocity and acceleration derived if absent), or the "
                          ".json smooth --output writes")
-    fl.add_argument("--output", type=Path, default=None, help="write the flight log (CSV) here")
+    fl.add_argument("--output", type=_path, default=None, help="write the flight log (CSV) here")
     fl.add_argument("--wind", type=_vector3, default=None, help=WIND_HELP + " (default: the scenario's)")
     fl.add_argument("--turbulence", choices=TURBULENCE, default=None)
     fl.add_argument("--seed", type=_number("--seed", positive=False), default=1,
@@ -193,10 +204,10 @@ def build_parser() -> argparse.ArgumentParser:
     fn.add_argument("--runs", type=_number("--runs", hi=MAX_RUNS), default=30, help="runs per cell (default 30)")
     fn.add_argument("--shifted", action="store_true", help="move each optimum off the origin (centre-bias check)")
     fn.add_argument("--algorithms", default=None, help="comma-separated subset (default all)")
-    fn.add_argument("--iterations", type=_number("--iterations"), default=200)
+    fn.add_argument("--iterations", type=_number("--iterations", hi=MAX_ITERATIONS), default=200)
     fn.add_argument("--pop-size", type=_number("--pop-size", hi=MAX_POP_SIZE), default=30)
     fn.add_argument("--seed", type=_number("--seed", positive=False), default=0)
-    fn.add_argument("--output-dir", type=Path, default=Path("functions-out"))
+    fn.add_argument("--output-dir", type=_path, default=Path("functions-out"))
     fn.add_argument("--preset", choices=("paper",), default=None,
                     help="paper: plain and shifted, n = 30 and 50, 30 runs, N = 30, T = 200, on the batch engine")
     _executor_options(fn)
@@ -215,9 +226,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="paper: same N and T for all (default); budget: same max_nfev for all; both "
                          "(default with --preset paper)")
     bt.add_argument("--pop-size", type=_number("--pop-size", hi=MAX_POP_SIZE), default=None, help="population size N (30)")
-    bt.add_argument("--iterations", type=_number("--iterations"), default=None,
+    bt.add_argument("--iterations", type=_number("--iterations", hi=MAX_ITERATIONS), default=None,
                     help="iterations T of the paper protocol (200)")
-    bt.add_argument("--max-nfev", type=_number("--max-nfev"), default=None,
+    bt.add_argument("--max-nfev", type=_number("--max-nfev", hi=MAX_NFEV), default=None,
                     help="evaluations of the equal-budget protocol (default 14000: SCHHO's use at N = 30, T = 200)")
     bt.add_argument("--seed", type=_number("--seed", positive=False), default=None, help="base seed (default 1)")
     bt.add_argument("--wind-samples", type=_number("--wind-samples", hi=MAX_WIND_SAMPLES), default=None,
@@ -230,7 +241,7 @@ def build_parser() -> argparse.ArgumentParser:
     bt.add_argument("--trace-memory", action="store_true",
                     help="measure each run's memory with tracemalloc in a second, traced repetition (runs the planner "
                          "twice) instead of the worker's peak resident memory")
-    bt.add_argument("--output-dir", type=Path, default=Path("batch-out"),
+    bt.add_argument("--output-dir", type=_path, default=Path("batch-out"),
                     help="where results.jsonl, summary.csv/json, report.html/md and figures/ go")
     _executor_options(bt)
     p.commands = dict(sub.choices)
@@ -333,6 +344,8 @@ def _join_negative_vectors(argv: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # the command line draws figures into files only: a desktop's MPLBACKEND (or a mistyped one) is not for it
+    os.environ["MPLBACKEND"] = "agg"
     argv = _join_negative_vectors(sys.argv[1:] if argv is None else list(argv))
     debug = "--debug" in argv
     try:

@@ -1399,7 +1399,10 @@ def _read_track_csv(path: Path, frame):
     if not rows:
         raise InputError(f"{path}: empty; expected a ULog or a CSV with a header (t and x,y,z or lat,lon,alt)")
     header = [c.strip() for c in rows[0]]
-    col = {name: i for i, name in reversed(list(enumerate(header)))}
+    repeated = sorted({c for c in header if c in ("t", "x", "y", "z", "lat", "lon", "alt") and header.count(c) > 1})
+    if repeated:  # which of the two is meant cannot be told
+        raise InputError(f"{path}: column '{repeated[0]}' appears more than once in the header ({','.join(header)})")
+    col = {name: i for i, name in enumerate(header)}
     if "t" in col and {"x", "y", "z"} <= col.keys():
         names, geographic = ("t", "x", "y", "z"), False
     elif "t" in col and {"lat", "lon", "alt"} <= col.keys():

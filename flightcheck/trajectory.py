@@ -277,6 +277,9 @@ def read_csv_columns(path: str | os.PathLike, names, required, *, finite: bool =
     except StopIteration:
         raise InputError(f"{path}: empty file; expected a header row with {','.join(required)}") from None
     index = {name: i for i, name in enumerate(header)}
+    repeated = sorted({name for name in header if name in names and header.count(name) > 1})
+    if repeated:  # which of the two is meant cannot be told
+        raise InputError(f"{path}: column '{repeated[0]}' appears more than once in the header ({','.join(header)})")
     for name in required:
         if name not in index:
             raise InputError(f"{path}: missing column '{name}' (header: {','.join(header)})")

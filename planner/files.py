@@ -94,17 +94,26 @@ def _umask() -> int:
     return mask
 
 
+#: Largest text file read (scenarios, plans, trajectories, missions, logs as CSV), bytes: a 2 h
+#: trajectory at 0.1 s is about 10 MB; beyond this a file is not what was meant (or ``/dev/zero``).
+MAX_TEXT_BYTES = 256 << 20
+
+
 def read_text(path: str | os.PathLike, what: str = "file") -> str:
     """The UTF-8 text of ``path`` (a leading byte-order mark dropped, as Windows editors write one), or an
-    :class:`InputError` naming the file and what is wrong."""
+    :class:`InputError` naming the file and what is wrong (:data:`MAX_TEXT_BYTES` at most)."""
     from planner.errors import InputError
 
     path = Path(path)
-    with _reading(path, what):
-        try:
-            return path.read_text(encoding="utf-8-sig")
-        except UnicodeDecodeError:
-            raise InputError(f"{path}: not a UTF-8 text file") from None
+    with _reading(path, what), open(path, "rb") as f:
+        data = f.read(MAX_TEXT_BYTES + 1)
+    if len(data) > MAX_TEXT_BYTES:
+        raise InputError(f"{path}: larger than {MAX_TEXT_BYTES >> 20} MiB; expected a {what}")
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a UTF-8 text file") from None
+    return text.replace("\r\n", "\n").replace("\r", "\n")  # universal newlines, as text mode reads
 
 
 def read_head(path: str | os.PathLike, size: int, what: str = "file") -> bytes:

@@ -125,8 +125,8 @@ def test_bad_dems_exit_2(capsys, tmp_path):
     (["--algorithm", "ga"], "unknown algorithm 'ga'"),
     (["--encoding", "polar"], "unknown encoding 'polar'"),
     (["--pop-size", "0"], "argument --pop-size: must be an integer in [1, 100000], got '0'"),
-    (["--iterations", "-3"], "argument --iterations: must be a positive integer, got '-3'"),
-    (["--max-nfev", "0"], "argument --max-nfev: must be a positive integer, got '0'"),
+    (["--iterations", "-3"], "argument --iterations: must be an integer in [1, 10000000], got '-3'"),
+    (["--max-nfev", "0"], "argument --max-nfev: must be an integer in [1, 10000000000], got '0'"),
     (["--seed", "x"], "--seed"),
 ])
 def test_bad_options_exit_2(capsys, args, needle):
@@ -297,6 +297,8 @@ def test_a_usage_error_is_one_clean_line_naming_the_command_once(capsys):
     (["check", "paper-case1", "--require", "1.5"], "argument --require: must be a number in (0, 1]"),
     (["check", "paper-case1", "--workers", "100000"], "argument --workers: must be an integer in [1, 1024]"),
     (["plan", "paper-case1", "--pop-size", "100000000000"], "argument --pop-size: must be an integer in [1, 100000]"),
+    (["plan", "paper-case1", "--iterations", "99999999999999999999"], "argument --iterations: must be an integer in [1, 10000000]"),
+    (["batch", "paper-case1", "--max-nfev", "1" + "0" * 12], "argument --max-nfev: must be an integer in [1, 10000000000]"),
     (["plan", "paper-case1", "--iterations", "1e3"], "argument --iterations"),
     (["plan", "paper-case1", "--max-nfev", "9" * 5000], "argument --max-nfev"),
     (["batch", "paper-case1", "--runs", "0"], "argument --runs"),
@@ -506,3 +508,15 @@ def test_a_ctrl_c_an_extension_turned_into_a_system_error_exits_130(capsys, monk
     monkeypatch.setitem(cli._COMMANDS, "scenarios", interrupted_in_an_extension)
     code, _, err = run(capsys, "scenarios")
     assert code == 130 and err.strip() == "flightcheck: interrupted"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["check", "paper-case1", "--output-dir", ""], "check: argument --output-dir: expected a file or folder name, got ''"),
+    (["plan", "paper-case1", "--output", " "], "plan: argument --output: expected a file or folder name, got ' '"),
+])
+def test_an_empty_output_name_is_refused_not_taken_as_the_current_folder(capsys, monkeypatch, argv, message):
+    import flightcheck.cli as cli
+
+    monkeypatch.setitem(cli._COMMANDS, argv[0], _no_work)
+    code, _, err = run(capsys, *argv)
+    assert code == 2 and err.strip().startswith(f"flightcheck: error: {message}")

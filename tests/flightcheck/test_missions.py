@@ -740,3 +740,10 @@ def test_a_written_mission_sets_the_speed_it_was_judged_at_and_reads_back_the_sa
         back = read_waypoints(written, FRAME, terrain)
     assert back.speed == 6.5
     np.testing.assert_allclose(back.points, P, atol=0.01)
+
+
+def test_a_track_with_a_column_twice_is_refused(tmp_path):
+    track = tmp_path / "track.csv"
+    track.write_text("t,x,y,z,z\n0,0,0,100,5\n1,1,0,100,5\n")
+    with pytest.raises(InputError, match="column 'z' appears more than once in the header"):
+        read_track(track, FRAME)

@@ -173,6 +173,7 @@ BAD_CSV = {
     "short row": ("t,x,y,z\n0,0,0,0\n1,1,0\n", "line 3: missing value for column 'z'"),
     "one row": ("t,x,y,z\n0,0,0,0\n", "at least 2 samples"),
     "partial velocity": ("t,x,y,z,vx\n0,0,0,0,1\n1,1,0,0,1\n", "has column 'vx' but not 'vy'"),
+    "repeated column": ("t,x,y,z,x\n0,0,0,0,5\n1,1,0,0,6\n", "column 'x' appears more than once in the header"),
 }
 
 

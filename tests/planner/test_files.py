@@ -56,3 +56,16 @@ def test_standard_output_is_appended_to_as_a_pipe_or_a_redirection_receives_it(t
     assert log.read_text() == "earlier\nsaid\nwritten\n"
     piped = subprocess.run([sys.executable, "-c", code], stdout=subprocess.PIPE, check=True)
     assert piped.stdout == b"said\nwritten\n"
+
+
+def test_a_text_file_is_read_with_universal_newlines_and_an_endless_one_is_refused(tmp_path):
+    import pytest
+
+    from planner.errors import InputError
+    from planner.files import read_text
+
+    crlf = tmp_path / "windows.csv"
+    crlf.write_bytes(b"\xef\xbb\xbft,x\r\n0,1\r1,2\n")
+    assert read_text(crlf) == "t,x\n0,1\n1,2\n"
+    with pytest.raises(InputError, match=r"^/dev/zero: larger than 256 MiB; expected a plan file$"):
+        read_text("/dev/zero", "plan file")

@@ -357,6 +357,10 @@ def main(argv: list[str] | None = None) -> int:
         _check_outputs(args)
         return _COMMANDS[args.command](args)
     except InputError as exc:
+        if debug and exc.__cause__ is not None:  # what the environment raised (a lost worker's pool), for a report
+            import traceback
+
+            traceback.print_exception(exc.__cause__)
         print(f"flightcheck: error: {_one_line(str(exc))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
@@ -639,9 +643,7 @@ def _cmd_export(args) -> int:
     if args.format == "qgc":
         from flightcheck.pipeline import note_fence_left_out
 
-        # an RTL flies home level from the last waypoint: the fence must let that leg through too
-        flown = waypoints if args.end != "rtl" else np.vstack([waypoints, [*waypoints[0, :2], waypoints[-1, 2]]])
-        zones, left_out = missions.fence_zones(flown, zones, scenario)
+        zones, left_out = missions.fence_zones(missions.flown_path(waypoints, args.end), zones, scenario)
         note_fence_left_out(left_out, args.output.name)
         written = missions.write_qgc_plan(args.output, waypoints, frame, terrain, altitude=args.altitude, zones=zones,
                                           circles=circles, cruise_speed=scenario.flight.cruise_speed, end=args.end,

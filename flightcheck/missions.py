@@ -81,6 +81,8 @@ __all__ = [
     "Mission",
     "SKIPPED_COMMANDS",
     "TRACK_TOPICS",
+    "fence_zones",
+    "flown_path",
     "mission_for_scenario",
     "read_geojson_path",
     "read_mission",
@@ -1050,6 +1052,18 @@ def write_qgc_plan(path: str | os.PathLike, points_xyz, frame, terrain, altitude
     return atomic_write_text(path, json.dumps(doc, indent=4, sort_keys=True, allow_nan=False) + "\n")
 
 
+def flown_path(points_xyz, end: str = "waypoint") -> np.ndarray:
+    """The path a mission's vehicle flies, m: ``points_xyz (m, 3)``, and with ``end = "rtl"`` the level leg home.
+
+    A return to launch flies home at the last waypoint's altitude (or the autopilot's own return
+    altitude, which the file does not hold), then descends: the fence must let that leg through.
+    """
+    P = np.asarray(points_xyz, dtype=float)
+    if end != "rtl":
+        return P
+    return np.vstack([P, [P[0, 0], P[0, 1], P[-1, 2]]])
+
+
 def fence_zones(points_xyz, zones, scenario) -> tuple[tuple, tuple]:
     """The zones a QGroundControl fence can hold for this path, and those it cannot.
 
@@ -1273,7 +1287,8 @@ def write_path_for_scenario(path: str | os.PathLike, points_xyz, scenario, **opt
         if "cruise_speed" not in options:
             options["cruise_speed"] = scenario.flight.cruise_speed
         if "zones" not in options:
-            options["zones"] = fence_zones(points_xyz, tuple(getattr(scenario, "zones", ())), scenario)[0]
+            flown = flown_path(points_xyz, options.get("end", "waypoint"))
+            options["zones"] = fence_zones(flown, tuple(getattr(scenario, "zones", ())), scenario)[0]
         options.setdefault("circles", tuple(t for t in getattr(scenario, "threats", ()) if t.shape == "cylinder"))
     return write_path(path, points_xyz, scenario.frame, scenario.terrain, **options)
 

@@ -10,8 +10,17 @@ import tempfile
 from pathlib import Path
 
 
-#: Paths that name an open stream of this process rather than a file: written to as they are.
-_STREAM_PREFIXES = ("/dev/stdout", "/dev/stderr", "/dev/fd/", "/proc/self/fd/")
+def _stream_fd(path: Path) -> int | None:
+    """The file descriptor ``path`` names when it is one of this process's open streams (``/dev/stdout``,
+    ``/dev/stderr``, ``/dev/fd/N``, ``/proc/self/fd/N``), else None."""
+    text = str(path)
+    named = {"/dev/stdin": 0, "/dev/stdout": 1, "/dev/stderr": 2}
+    if text in named:
+        return named[text]
+    for prefix in ("/dev/fd/", "/proc/self/fd/"):
+        if text.startswith(prefix) and text[len(prefix):].isdigit():
+            return int(text[len(prefix):])
+    return None
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
@@ -19,8 +28,9 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
 
     A symbolic link is followed: the file it points to is replaced and the link stays. A path
     that is not a regular file (a named pipe, ``/dev/null``) is written to as it is, since it
-    cannot be replaced; ``/dev/stdout`` and ``/dev/stderr`` (and ``/dev/fd/N``) are appended to,
-    so that a pipe or a ``>> log`` redirection receives the data after what was printed.
+    cannot be replaced; ``/dev/stdout`` and ``/dev/stderr`` (and ``/dev/fd/N``) are written
+    through the process's own descriptor, after what was printed, so that a pipe, a ``> file``
+    and a ``>> log`` all receive the data in order.
 
     Raises
     ------
@@ -32,13 +42,15 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
 
     path = Path(path)
     try:
-        if str(path).startswith(_STREAM_PREFIXES):
+        fd = _stream_fd(path)
+        if fd is not None:
             import sys
 
             for stream in (sys.stdout, sys.stderr):
                 stream.flush()
-            with open(path, "ab") as f:
-                f.write(data)
+            view = memoryview(data)
+            while view:  # the descriptor's own offset: a new open() would start one of its own
+                view = view[os.write(fd, view):]
             return path
         target = Path(os.path.realpath(path))
         if target.exists() and not target.is_file():

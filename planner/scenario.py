@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 import sys
 import tomllib
 from dataclasses import dataclass, field, replace
@@ -96,8 +97,9 @@ class Planning:
         # the scenario file's checks, for settings built in code
         for name, lo in (("waypoints", 1), ("samples", 2)):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= MAX_PLANNING_COUNT:
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not lo <= v <= MAX_PLANNING_COUNT:
                 raise InputError(f"Planning.{name} must be an integer in [{lo}, {MAX_PLANNING_COUNT}], got {v!r}")
+            object.__setattr__(self, name, int(v))
         if self.encoding not in ENCODINGS:
             raise InputError(f"Planning.encoding must be one of {', '.join(ENCODINGS)}, got {self.encoding!r}")
 

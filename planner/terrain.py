@@ -469,7 +469,7 @@ def _load_georeferenced(paths: list[Path], cell_size, origin, fill_nodata, frame
                  filled=terrain.filled, fill_height=terrain.fill_height if terrain.filled else 0.0)
         try:
             atomic_write_bytes(cached, buf.getvalue())
-        except OSError:  # a read-only home: no cache, the same result
+        except InputError:  # a read-only home or cache folder: no cache, the same result
             pass
     return terrain
 

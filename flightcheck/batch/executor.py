@@ -82,9 +82,11 @@ def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callabl
                     records = fut.result()
                 except BaseException as exc:
                     if _worker_lost(exc):
-                        raise InputError(f"a worker was lost mid-batch ({type(exc).__name__}: killed, out of memory "
-                                         f"or its node gone?); the runs done so far are kept: run the same command "
-                                         f"with --resume to go on") from None
+                        said = str(exc).strip().splitlines()[0] if str(exc).strip() else "no message"
+                        raise InputError(f"a worker was lost mid-batch ({type(exc).__name__}: {said}); if it was "
+                                         f"killed, ran out of memory or lost its node, the runs done so far are kept "
+                                         f"and the same command with --resume goes on from them (a worker that "
+                                         f"failed to start says why above)") from exc
                     raise
                 on_records(task, records)
                 submit_next()
@@ -277,11 +279,12 @@ def dask_executor(address: str, scenarios: dict | None = None, algorithms=None):
         raise InputError(f"cannot connect to the Dask scheduler at {address}: {type(exc).__name__}: "
                          f"{str(exc).splitlines()[0] if str(exc) else 'no answer a Dask scheduler gives'}") from None
     try:
-        try:
-            client.wait_for_workers(1, timeout=DASK_CONNECT_TIMEOUT)
-        except TimeoutError:
-            raise InputError(f"the Dask scheduler at {address} has no workers after {DASK_CONNECT_TIMEOUT:g} s; start "
-                             f"some with 'dask worker {address}'") from None
+        if scenarios:  # broadcast to the workers there are: none would fail deep in Dask
+            try:
+                client.wait_for_workers(1, timeout=DASK_CONNECT_TIMEOUT)
+            except TimeoutError:
+                raise InputError(f"the Dask scheduler at {address} has no workers after {DASK_CONNECT_TIMEOUT:g} s; "
+                                 f"start some with 'dask worker {address}'") from None
         client.run(warm_up, warm_scenario(scenarios), algorithms)
         # a list of one, so that the table travels as one piece (scatter splits a dict by key)
         table = client.scatter([scenarios], broadcast=True)[0] if scenarios else None

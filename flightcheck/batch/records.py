@@ -3,7 +3,9 @@
 The runner writes records, :mod:`flightcheck.stats` and the batch report read them by
 attribute; nothing else names their fields. Each line of ``results.jsonl`` carries
 ``"format": RECORD_FORMAT``; lines without it were written before records had a type (format
-1, the same fields) and read the same way.
+1, the same fields) and read the same way. Format 3 writes a seed sequence as
+``{"entropy", "spawn_key"}`` (:func:`flightcheck.seeds.seed_doc`), formats 1 and 2 wrote
+``[entropy, spawn_key]``: read, they become the same.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from planner.errors import InputError
 __all__ = ["FunctionRecord", "RECORD_FORMAT", "MEASURED_FIELDS", "RunRecord", "record_from_dict"]
 
 #: Version of the record layout in ``results.jsonl``.
-RECORD_FORMAT = 2
+RECORD_FORMAT = 3
 #: Fields that measure the machine rather than the run: left out when results are compared.
 MEASURED_FIELDS = frozenset({"time", "peak_mem_bytes", "smooth_time", "fly_wall_time"})
 
@@ -100,7 +102,7 @@ class RunRecord(_Record):
     turbulence : str or None
     wind_seed, gust_seed : dict or None
         The wind-draw and gust seed sequences, ``{"entropy": …, "spawn_key": […]}``
-        (:func:`flightcheck.seeds.seed_doc`; ``[entropy, spawn_key]`` in batches of earlier versions).
+        (:func:`flightcheck.seeds.seed_doc`).
     flight_end, flight_violation : str or None
     flight_min_clearance : float or None
         m.
@@ -149,8 +151,8 @@ class RunRecord(_Record):
     wind_sample: int | None = None
     wind: list | None = None
     turbulence: str | None = None
-    wind_seed: dict | list | None = None
-    gust_seed: dict | list | None = None
+    wind_seed: dict | None = None
+    gust_seed: dict | None = None
     flight_end: str | None = None
     flight_violation: str | None = None
     flight_min_clearance: float | None = None
@@ -216,6 +218,11 @@ def record_from_dict(d: dict, kind: str, where: str = "results.jsonl") -> RunRec
     if not isinstance(fmt, int) or fmt > RECORD_FORMAT:
         raise InputError(f"{where}: record format {fmt!r} is newer than this flightcheck reads ({RECORD_FORMAT})")
     body = {k: v for k, v in d.items() if k != "format" and not (fmt == 1 and k in _RENAMED)}
+    if fmt < 3:
+        for name in ("wind_seed", "gust_seed"):
+            seed = body.get(name)
+            if isinstance(seed, list) and len(seed) == 2 and isinstance(seed[1], list):
+                body[name] = {"entropy": seed[0], "spawn_key": seed[1]}
     unknown = set(body) - _FIELDS[cls]
     if unknown:
         raise InputError(f"{where}: unknown record field(s) {', '.join(sorted(unknown))} for a {kind} batch")
@@ -230,7 +237,8 @@ def record_from_dict(d: dict, kind: str, where: str = "results.jsonl") -> RunRec
 
 
 #: JSON types of each annotation a record field has (``int`` accepts no bool; ``float`` accepts an int).
-_JSON_TYPES = {"int": (int,), "float": (int, float), "bool": (bool,), "str": (str,), "list": (list,), "tuple": (list,)}
+_JSON_TYPES = {"int": (int,), "float": (int, float), "bool": (bool,), "str": (str,), "list": (list,), "tuple": (list,),
+               "dict": (dict,)}
 
 
 def _of_type(value, annotation: str) -> bool:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import time
@@ -78,29 +79,22 @@ def _say(log, tasks, skipped, store, where) -> None:
         log(f"{len(tasks)} run(s) to do, {skipped} already recorded in {store.path}; on {where}")
 
 
-def _run(tasks, kind: str, out: Path, manifest: dict, *, workers, scheduler, resume, progress, log,
-         scenarios=None) -> tuple:
-    """Run the ``tasks`` of a batch into ``out``, holding its lock: ``(records, computed, skipped, wall)``."""
-    if scheduler is not None:
-        check_scheduler(scheduler)
-    out.mkdir(parents=True, exist_ok=True)
-    with _only_writer(out):
-        return _run_locked(tasks, kind, out, manifest, workers=workers, scheduler=scheduler, resume=resume,
-                           progress=progress, log=log, scenarios=scenarios)
-
-
 #: The file a batch holds locked while it writes into its folder.
 LOCK_FILE = ".flightcheck.lock"
 
 
 @contextlib.contextmanager
-def _only_writer(out: Path):
-    """Hold ``out``'s lock file for the duration, or an :class:`InputError` when another batch holds it.
+def _batch_folder(out: Path, scheduler: str | None):
+    """The batch's folder, made and held locked for the duration, once the scheduler (if any) is known to answer.
 
     Two batches writing into one folder would record every run twice, and one session's
-    settings would be lost. ``flock`` is released by the kernel when the holder dies, so a
-    killed batch never leaves the folder locked.
+    settings would be lost: a second is refused with an :class:`InputError`. ``flock`` is
+    released by the kernel when the holder dies, so a killed batch never leaves the folder
+    locked; on a file system without locks (some network and FUSE mounts) the batch runs unlocked.
     """
+    if scheduler is not None:
+        check_scheduler(scheduler)
+    out.mkdir(parents=True, exist_ok=True)
     try:
         import fcntl
     except ImportError:  # pragma: no cover - not POSIX: no lock
@@ -112,6 +106,7 @@ def _only_writer(out: Path):
     except OSError as exc:
         raise InputError(f"{path}: cannot write ({exc.strerror or exc})") from None
     with handle:
+        locked = True
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -119,15 +114,21 @@ def _only_writer(out: Path):
             holder = handle.read().strip() or "another process"
             raise InputError(f"{out}: another batch is writing into this folder ({holder}); wait for it to end or "
                              f"choose another --output-dir") from None
-        handle.seek(0)
-        handle.truncate()
-        handle.write(f"pid {os.getpid()}")
-        handle.flush()
+        except OSError as exc:
+            if exc.errno not in (errno.ENOLCK, errno.ENOSYS, errno.EOPNOTSUPP, errno.EINVAL):
+                raise InputError(f"{path}: cannot lock ({exc.strerror or exc})") from None
+            locked = False  # no locks on this file system
+        if locked:
+            handle.seek(0)
+            handle.truncate()
+            handle.write(f"pid {os.getpid()}")
+            handle.flush()
         yield
 
 
-def _run_locked(tasks, kind: str, out: Path, manifest: dict, *, workers, scheduler, resume, progress, log,
-                scenarios) -> tuple:
+def _run(tasks, kind: str, out: Path, manifest: dict, *, workers, scheduler, resume, progress, log,
+         scenarios=None) -> tuple:
+    """Run the ``tasks`` of a batch into ``out`` (held by :func:`_batch_folder`): ``(records, computed, skipped, wall)``."""
     algorithms = manifest["algorithms"]
     check_manifest(out, manifest, resume)
     # every session that added records, and the code it ran: a resumed batch may mix versions
@@ -323,18 +324,19 @@ def run_batch(
         "protocols": protocols,
     }
     out = Path(output_dir)
-    records, computed, skipped, wall = _run(tasks, "paths", out, manifest, workers=workers, scheduler=scheduler,
-                                            resume=resume, progress=progress, log=log,
-                                            scenarios={s.name: s for s in loaded})
-    from flightcheck import stats
+    with _batch_folder(out, scheduler):
+        records, computed, skipped, wall = _run(tasks, "paths", out, manifest, workers=workers, scheduler=scheduler,
+                                                resume=resume, progress=progress, log=log,
+                                                scenarios={s.name: s for s in loaded})
+        from flightcheck import stats
 
-    summary = stats.summarise(records, names, algorithms, protocols)
-    claims = {p: stats.claims(summary, protocol=p) for p in protocols} if "schho" in algorithms else {}
-    outcome = BatchOutcome(records, summary, claims, {}, computed, skipped, wall)
-    if write_report:
-        from flightcheck.reporting.batch import write_path_report
+        summary = stats.summarise(records, names, algorithms, protocols)
+        claims = {p: stats.claims(summary, protocol=p) for p in protocols} if "schho" in algorithms else {}
+        outcome = BatchOutcome(records, summary, claims, {}, computed, skipped, wall)
+        if write_report:
+            from flightcheck.reporting.batch import write_path_report
 
-        outcome.files = write_path_report(out, loaded, records, summary, claims, manifest)
+            outcome.files = write_path_report(out, loaded, records, summary, claims, manifest)
     return outcome
 
 
@@ -398,14 +400,15 @@ def run_function_batch(
         "runs": runs,
     }
     out = Path(output_dir)
-    records, computed, skipped, wall = _run(tasks, "functions", out, manifest, workers=workers, scheduler=scheduler,
-                                            resume=resume, progress=progress, log=log)
-    from flightcheck import stats
+    with _batch_folder(out, scheduler):
+        records, computed, skipped, wall = _run(tasks, "functions", out, manifest, workers=workers,
+                                                scheduler=scheduler, resume=resume, progress=progress, log=log)
+        from flightcheck import stats
 
-    summary = stats.summarise_functions(records, algorithms)
-    outcome = BatchOutcome(records, summary, {}, {}, computed, skipped, wall)
-    if write_report:
-        from flightcheck.reporting.batch import write_function_report
+        summary = stats.summarise_functions(records, algorithms)
+        outcome = BatchOutcome(records, summary, {}, {}, computed, skipped, wall)
+        if write_report:
+            from flightcheck.reporting.batch import write_function_report
 
-        outcome.files = write_function_report(out, records, summary, manifest)
+            outcome.files = write_function_report(out, records, summary, manifest)
     return outcome

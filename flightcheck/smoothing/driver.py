@@ -83,9 +83,11 @@ def _ctrl_c_kept():
 
     CasADi stops the solve at Ctrl-C but catches the KeyboardInterrupt itself and reports a
     failed solve, which the driver would repair and go on from. Off the main thread (a Dask
-    worker's) signals are not delivered, and nothing is changed.
+    worker's) signals are not delivered, and a process that handles Ctrl-C its own way (a batch
+    worker ignores it) keeps its handler: nothing is changed.
     """
-    if threading.current_thread() is not threading.main_thread():
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
         yield
         return
     pressed = []

@@ -244,6 +244,37 @@ def test_a_second_batch_into_a_folder_being_written_is_refused(tmp_path):
     assert res.computed == 1
 
 
+def test_a_file_system_without_locks_runs_the_batch_unlocked(tmp_path, monkeypatch):
+    import errno
+    import fcntl
+
+    def no_locks(handle, operation):
+        raise OSError(errno.ENOLCK, "No locks available")
+
+    monkeypatch.setattr(fcntl, "flock", no_locks)
+    res = run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), tmp_path / "out",
+                    write_report=False)
+    assert res.computed == 1
+
+
+def test_the_folder_stays_locked_while_the_report_is_written(tmp_path, monkeypatch):
+    import flightcheck.reporting.batch as report
+
+    out = tmp_path / "out"
+    seen = []
+
+    def second_batch_meanwhile(*args, **kwargs):
+        with pytest.raises(InputError, match="another batch is writing into this folder"):
+            run_batch(["paper-case1"], ["pso"], 2, ("paper",), Settings(iterations=2), out, write_report=False,
+                      resume=True)
+        seen.append(True)
+        return {}
+
+    monkeypatch.setattr(report, "write_path_report", second_batch_meanwhile)
+    run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), out)
+    assert seen == [True]
+
+
 def test_a_worker_lost_mid_batch_says_to_resume():
     from concurrent.futures.process import BrokenProcessPool
 

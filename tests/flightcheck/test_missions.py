@@ -747,3 +747,11 @@ def test_a_track_with_a_column_twice_is_refused(tmp_path):
     track.write_text("t,x,y,z,z\n0,0,0,100,5\n1,1,0,100,5\n")
     with pytest.raises(InputError, match="column 'z' appears more than once in the header"):
         read_track(track, FRAME)
+
+
+def test_the_path_flown_by_a_return_to_launch_ends_with_the_level_leg_home():
+    from flightcheck.missions import flown_path
+
+    P = np.array([[0.0, 0.0, 100.0], [500.0, 0.0, 120.0], [500.0, 400.0, 140.0]])
+    assert np.array_equal(flown_path(P), P) and np.array_equal(flown_path(P, "land"), P)
+    assert flown_path(P, "rtl").tolist() == [*P.tolist(), [0.0, 0.0, 140.0]]

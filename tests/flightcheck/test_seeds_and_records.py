@@ -1,4 +1,4 @@
-"""Run seeds (independent planner, wind and gust streams) and the typed batch records (format 2, reading format 1)."""
+"""Run seeds (independent planner, wind and gust streams) and the typed batch records (format 3, reading 1 and 2)."""
 
 import json
 
@@ -45,7 +45,7 @@ def test_records_round_trip_and_format_1_lines_still_read(tmp_path):
     old = record_from_dict(FORMAT1_FUNCTION_LINE, "functions")
     assert isinstance(old, FunctionRecord) and old.key == ("sphere", 5, "plain", "hho", 0)
     doc = old.to_dict()
-    assert doc["format"] == 2 and doc["key"] == FORMAT1_FUNCTION_LINE["key"]
+    assert doc["format"] == 3 and doc["key"] == FORMAT1_FUNCTION_LINE["key"]
     assert record_from_dict(json.loads(json.dumps(doc)), "functions") == old
     path = tmp_path / "results.jsonl"
     path.write_text(json.dumps(FORMAT1_FUNCTION_LINE) + "\n" + json.dumps(doc) + "\n")
@@ -77,3 +77,17 @@ def test_a_seed_sequence_written_as_json_is_the_same_sequence_read_back():
     doc = json.loads(json.dumps(seed_doc(ss)))
     again = np.random.SeedSequence(doc["entropy"], spawn_key=tuple(doc["spawn_key"]))
     assert np.array_equal(np.random.default_rng(again).random(8), np.random.default_rng(ss).random(8))
+
+
+def test_a_format_2_path_record_reads_its_list_seeds_as_format_3_writes_them():
+    line = {"format": 2, "key": ["c", "pso", 0, "paper", 0], "scenario": "c", "algorithm": "pso", "run": 0,
+            "protocol": "paper", "seed": 5, "pop_size": 30, "iterations": 200, "max_nfev": None, "cost": 0.6,
+            "feasible": True, "n_violations": 0, "violation": None, "nfev": 100, "nit": 10, "time": 0.1,
+            "peak_mem_bytes": None, "length": 1300.0, "avg_height": 60.0, "terms": [1, 0.3, 0.1],
+            "min_clearance": 30.0, "min_threat_margin": 5.0, "waypoints": [], "history": [], "history_nfev": [],
+            "passed": True, "wind_sample": 0, "wind_seed": [123, [4, 0]], "gust_seed": [123, [4, 1]]}
+    rec = record_from_dict(line, "paths")
+    assert rec.wind_seed == {"entropy": 123, "spawn_key": [4, 0]} and rec.gust_seed == {"entropy": 123, "spawn_key": [4, 1]}
+    assert record_from_dict(json.loads(json.dumps(rec.to_dict())), "paths") == rec
+    with pytest.raises(InputError, match="field 'wind_seed' must be dict | None"):
+        record_from_dict({**rec.to_dict(), "wind_seed": "garbage"}, "paths")

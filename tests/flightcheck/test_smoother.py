@@ -358,3 +358,18 @@ def test_a_ctrl_c_during_an_ipopt_solve_is_raised_when_the_solve_returns():
             solver(x0=0.5)
     assert solver.stats()["return_status"] == "NonIpopt_Exception_Thrown"
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_a_process_that_ignores_ctrl_c_keeps_ignoring_it_during_a_solve():
+    import os
+    import signal
+
+    from flightcheck.smoothing.driver import _ctrl_c_kept
+
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # as a batch worker sets it
+    try:
+        with _ctrl_c_kept():
+            os.kill(os.getpid(), signal.SIGINT)
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, previous)

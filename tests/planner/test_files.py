@@ -1,6 +1,9 @@
 """Atomic writes: whole files or the old ones, through symbolic links, and streams written as they are."""
 
 import os
+import sys
+
+import pytest
 
 from planner.files import atomic_write_text
 
@@ -30,9 +33,8 @@ def test_a_dangling_link_gets_its_file_and_a_stream_is_written_as_it_is(tmp_path
         os.close(reader)
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/dev/full and /dev/zero are Linux's")
 def test_a_file_that_cannot_be_written_is_one_line_naming_it_and_leaves_nothing(tmp_path):
-    import pytest
-
     from planner.errors import InputError
 
     with pytest.raises(InputError, match=r"^/dev/full: cannot write \(No space left on device\)$"):
@@ -44,9 +46,8 @@ def test_a_file_that_cannot_be_written_is_one_line_naming_it_and_leaves_nothing(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
 
 
-def test_standard_output_is_appended_to_as_a_pipe_or_a_redirection_receives_it(tmp_path):
+def test_standard_output_is_written_in_order_as_a_pipe_or_a_redirection_receives_it(tmp_path):
     import subprocess
-    import sys
 
     log = tmp_path / "app.log"
     log.write_text("earlier\n")
@@ -56,11 +57,15 @@ def test_standard_output_is_appended_to_as_a_pipe_or_a_redirection_receives_it(t
     assert log.read_text() == "earlier\nsaid\nwritten\n"
     piped = subprocess.run([sys.executable, "-c", code], stdout=subprocess.PIPE, check=True)
     assert piped.stdout == b"said\nwritten\n"
+    # a shell's > file: what is printed after goes after the data, not over it
+    after = code + "; print('then', flush=True)"
+    with open(log, "w") as out:
+        subprocess.run([sys.executable, "-c", after], stdout=out, check=True)
+    assert log.read_text() == "said\nwritten\nthen\n"
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/dev/zero is Linux's")
 def test_a_text_file_is_read_with_universal_newlines_and_an_endless_one_is_refused(tmp_path):
-    import pytest
-
     from planner.errors import InputError
     from planner.files import read_text
 

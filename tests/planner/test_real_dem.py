@@ -485,6 +485,11 @@ def test_a_resampled_grid_is_kept_and_read_back_bit_for_bit(geographic_tif, tmp_
     # other settings are another grid; no cache at all when it is turned off
     load_dem(path, cell_size=2 * first.cell_size)
     assert len(list((tmp_path / "cache" / "dem").glob("*.npz"))) == 2
+    # a cache folder that cannot be written (a read-only home on a cluster node): no cache, the same grid
+    blocked = tmp_path / "blocked"
+    blocked.write_text("a file where the cache folder would be")
+    monkeypatch.setenv("FLIGHTCHECK_CACHE_DIR", str(blocked))
+    assert np.array_equal(load_dem(path).elevation, first.elevation)
     monkeypatch.setenv("FLIGHTCHECK_DEM_CACHE", "0")
     monkeypatch.setenv("FLIGHTCHECK_CACHE_DIR", str(tmp_path / "off"))
     load_dem(path)

@@ -284,8 +284,9 @@ def test_a_worker_lost_mid_batch_says_to_resume():
             fut.set_exception(BrokenProcessPool("A process in the process pool was terminated abruptly"))
             return fut
 
-    with pytest.raises(InputError, match="a worker was lost mid-batch .*run the same command with --resume"):
+    with pytest.raises(InputError, match="a worker was lost mid-batch .*the same command with --resume goes on") as info:
         batch.executor.run_tasks(Lost(), ["task"], lambda task, records: None)
+    assert isinstance(info.value.__cause__, BrokenProcessPool)  # shown with --debug
 
 
 # ----------------------------------------------------------------------------- store and resume

@@ -31,7 +31,7 @@ seed 1: 7 560 evaluations in 396 batches of 19 on average.
   draws.
 
 So the speed-up over mealpy is bounded by mealpy's time per evaluation over the objective's
-alone, about 19x, whatever the optimizer does; the runs reach 12.4-12.9x (December 2026, on a
+alone, about 19-21x, whatever the optimizer does; the runs reach 12.4-14.1x (December 2026, on a
 2-core shared VM whose speed swings by half from minute to minute: the three optimizers run
 seed by seed so that a slow spell slows all three). 20x would need the objective and the
 optimizer together under 1.5 us an evaluation, less than the objective alone takes.

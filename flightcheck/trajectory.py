@@ -264,7 +264,7 @@ def read_csv_columns(path: str | os.PathLike, names, required, *, finite: bool =
     ------
     InputError
         Naming the file, and the column or the line: unreadable or empty file, a missing
-        column, a missing value, a value that is not a number (or not finite).
+        column, a row shorter than the header (a file cut short), a value that is not a number (or not finite).
     """
     path = Path(path)
     lines = _read_text(path).splitlines()
@@ -289,11 +289,11 @@ def read_csv_columns(path: str | os.PathLike, names, required, *, finite: bool =
         if not row or all(not c.strip() for c in row):
             continue
         line_no = reader.line_num + len(comments)
+        if len(row) < len(header):  # a file cut short, whichever columns are read
+            raise InputError(f"{path}: line {line_no}: {len(row)} values, the header has {len(header)} (a file cut "
+                             f"short?)")
         for name in wanted:
-            j = index[name]
-            if j >= len(row):
-                raise InputError(f"{path}: line {line_no}: missing value for column '{name}'")
-            cell = row[j].strip()
+            cell = row[index[name]].strip()
             try:
                 value = float(cell)
             except ValueError:

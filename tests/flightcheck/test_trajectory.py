@@ -170,7 +170,9 @@ BAD_CSV = {
     "time decreases": ("t,x,y,z\n0,0,0,0\n2,1,0,0\n1,2,0,0\n", "line 4: column 't'"),
     "nan": ("t,x,y,z\n0,0,0,0\n1,nan,0,0\n", "line 3: column 'x' is not a finite number"),
     "text": ("t,x,y,z\n0,0,0,0\n1,1,abc,0\n", "line 3: column 'y' is not a number"),
-    "short row": ("t,x,y,z\n0,0,0,0\n1,1,0\n", "line 3: missing value for column 'z'"),
+    "short row": ("t,x,y,z\n0,0,0,0\n1,1,0\n", "line 3: 3 values, the header has 4 (a file cut short?)"),
+    # cut short in a column the trajectory does not read (a flight.csv read as a trajectory)
+    "cut short": ("t,x,y,z,roll,pitch\n0,0,0,0,0,0\n1,1,0,0,0\n", "line 3: 5 values, the header has 6"),
     "one row": ("t,x,y,z\n0,0,0,0\n", "at least 2 samples"),
     "partial velocity": ("t,x,y,z,vx\n0,0,0,0,1\n1,1,0,0,1\n", "has column 'vx' but not 'vy'"),
     "repeated column": ("t,x,y,z,x\n0,0,0,0,5\n1,1,0,0,6\n", "column 'x' appears more than once in the header"),

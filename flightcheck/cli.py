@@ -345,7 +345,18 @@ def _join_negative_vectors(argv: list[str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     # the command line draws figures into files only: a desktop's MPLBACKEND (or a mistyped one) is not for it
+    backend = os.environ.get("MPLBACKEND")
     os.environ["MPLBACKEND"] = "agg"
+    try:
+        return _main(argv)
+    finally:
+        if backend is None:
+            os.environ.pop("MPLBACKEND", None)
+        else:
+            os.environ["MPLBACKEND"] = backend
+
+
+def _main(argv: list[str] | None) -> int:
     argv = _join_negative_vectors(sys.argv[1:] if argv is None else list(argv))
     debug = "--debug" in argv
     try:
@@ -436,7 +447,8 @@ def _check_outputs(args) -> None:
             raise InputError(f"{path}: {option} is a folder; expected a file name")
         if not path.name:
             raise InputError(f"{path}: {option} has no file name; expected a file such as plan.json")
-        _check_folder(path.parent, option, path)
+        if not (path.exists() and not path.is_file()):  # a stream (/dev/stdout) or a pipe is written as it is
+            _check_folder(path.parent, option, path)
         targets = [path]
     else:
         _check_folder(path, option, path)

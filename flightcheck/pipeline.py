@@ -425,7 +425,8 @@ def write_outputs(scenario, result: CheckResult, output_dir) -> dict[str, Path]:
     # an earlier run's verdict goes first and this run's comes last: a write cut short (Ctrl-C, a
     # full disk) leaves no verdict beside files of another run, never the old one passing for this
     for name in ("verdict.json", "report.html"):
-        (out / name).unlink(missing_ok=True)
+        if not (out / name).is_symlink():  # a link is written through below, as every output is
+            (out / name).unlink(missing_ok=True)
     files = {} if result.plan is None else {"plan": write_plan(out / "plan.json", scenario, result.plan)}
     if result.smoothing is not None and result.smoothing.trajectory is not None:
         files["trajectory"] = result.smoothing.trajectory.write_csv(out / "trajectory.csv")

@@ -83,7 +83,9 @@ def wind_seeds(base_seed: int, scenario: str, algorithm: str, run: int, sample: 
 
 
 def seed_doc(ss: np.random.SeedSequence) -> dict:
-    """``ss`` as JSON, the form every output file writes: ``{"entropy": int, "spawn_key": [int, ...]}``.
+    """``ss`` as JSON, the form every output file writes: ``{"entropy": …, "spawn_key": [int, ...]}``.
+
+    ``entropy`` is what the sequence was made from, an int or a list of ints (a run's key).
 
     ``np.random.SeedSequence(doc["entropy"], spawn_key=doc["spawn_key"])`` is ``ss`` again.
     """

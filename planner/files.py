@@ -48,9 +48,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
 
             for stream in (sys.stdout, sys.stderr):
                 stream.flush()
-            view = memoryview(data)
-            while view:  # the descriptor's own offset: a new open() would start one of its own
-                view = view[os.write(fd, view):]
+            _write_all(fd, data)
             return path
         target = Path(os.path.realpath(path))
         if target.exists() and not target.is_file():
@@ -64,6 +62,19 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     except OSError as exc:
         raise InputError(f"{path}: cannot write ({exc.strerror or exc})") from None
     return path
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    """Write ``data`` to descriptor ``fd``, at its own offset (a new ``open()`` would start one of its own),
+    waiting whenever a non-blocking descriptor (a pipe a parent set so) is full."""
+    import select
+
+    view = memoryview(data)
+    while view:
+        try:
+            view = view[os.write(fd, view):]
+        except BlockingIOError:
+            select.select([], [fd], [])
 
 
 def _replace(target: Path, data: bytes) -> None:
@@ -111,16 +122,28 @@ def _umask() -> int:
 MAX_TEXT_BYTES = 256 << 20
 
 
+def read_limited(path: str | os.PathLike, what: str = "file") -> bytes:
+    """The bytes of ``path``, at most :data:`MAX_TEXT_BYTES` (an :class:`InputError` beyond); the OS's errors as they come.
+
+    For readers with their own words for a missing or unreadable file (a scenario, a zone file).
+    """
+    from planner.errors import InputError
+
+    with open(path, "rb") as f:
+        data = f.read(MAX_TEXT_BYTES + 1)
+    if len(data) > MAX_TEXT_BYTES:
+        raise InputError(f"{path}: larger than {MAX_TEXT_BYTES >> 20} MiB; expected a {what}")
+    return data
+
+
 def read_text(path: str | os.PathLike, what: str = "file") -> str:
     """The UTF-8 text of ``path`` (a leading byte-order mark dropped, as Windows editors write one), or an
     :class:`InputError` naming the file and what is wrong (:data:`MAX_TEXT_BYTES` at most)."""
     from planner.errors import InputError
 
     path = Path(path)
-    with _reading(path, what), open(path, "rb") as f:
-        data = f.read(MAX_TEXT_BYTES + 1)
-    if len(data) > MAX_TEXT_BYTES:
-        raise InputError(f"{path}: larger than {MAX_TEXT_BYTES >> 20} MiB; expected a {what}")
+    with _reading(path, what):
+        data = read_limited(path, what)
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError:

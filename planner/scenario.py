@@ -392,8 +392,10 @@ def _short(value, limit: int = 80) -> str:
 
 def _from_file(path: Path, display: str, endpoints: bool = True) -> Scenario:
     source = display if display == str(path) else f"{display}.toml"
+    from planner.files import read_limited
+
     try:
-        raw = path.read_bytes()
+        raw = read_limited(path, "scenario file")
     except FileNotFoundError:
         raise InputError(f"{source}: scenario file not found") from None
     except OSError as exc:

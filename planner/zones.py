@@ -490,10 +490,10 @@ def read_geojson(path: Path, frame, source: str, defaults: dict | None = None) -
         MultiPolygon's parts).
     """
     defaults = {"floor": -math.inf, "ceiling": math.inf, "altitude_ref": "amsl", "name": None, **(defaults or {})}
-    from planner.files import parse_json
+    from planner.files import parse_json, read_limited
 
     try:
-        text = Path(path).read_text(encoding="utf-8-sig")
+        text = read_limited(path, "zone file").decode("utf-8-sig")
     except FileNotFoundError:
         raise InputError(f"{source}: file not found (looked in {Path(path).parent})") from None
     except (OSError, UnicodeDecodeError) as exc:

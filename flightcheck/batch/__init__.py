@@ -16,7 +16,8 @@ The package, one concept a module: :mod:`~flightcheck.batch.grid` (Settings and 
 from flightcheck.batch.executor import default_workers, run_tasks
 from flightcheck.batch.grid import (EQUAL_BUDGET, PAPER_CASES, PROTOCOLS, STAGES, FunctionTask, PathTask, Settings,
                                     function_grid, path_grid)
-from flightcheck.batch.records import MEASURED_FIELDS, RECORD_FORMAT, FunctionRecord, RunRecord, record_from_dict
+from flightcheck.batch.records import (MEASURED_FIELDS, RECORD_FORMAT, FunctionRecord, RunRecord, record_from_dict,
+                                       upgraded)
 from flightcheck.batch.run import BatchOutcome, run_batch, run_function_batch
 from flightcheck.batch.runner import HISTORY_POINTS, subsample
 from flightcheck.batch.store import MANIFEST_FILE, RESULTS_FILE, ResultStore
@@ -34,5 +35,5 @@ __all__ = [
 def comparable(record) -> dict:
     """``record`` (a RunRecord, FunctionRecord or its dict) without the fields that measure the machine."""
     if isinstance(record, dict):
-        return {k: v for k, v in record.items() if k not in MEASURED_FIELDS and k != "format"}
+        return {k: v for k, v in upgraded(record).items() if k not in MEASURED_FIELDS and k != "format"}
     return {k: v for k, v in record.comparable().items() if k != "format"}

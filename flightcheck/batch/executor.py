@@ -279,12 +279,13 @@ def dask_executor(address: str, scenarios: dict | None = None, algorithms=None):
         raise InputError(f"cannot connect to the Dask scheduler at {address}: {type(exc).__name__}: "
                          f"{str(exc).splitlines()[0] if str(exc) else 'no answer a Dask scheduler gives'}") from None
     try:
-        if scenarios:  # broadcast to the workers there are: none would fail deep in Dask
-            try:
-                client.wait_for_workers(1, timeout=DASK_CONNECT_TIMEOUT)
-            except TimeoutError:
-                raise InputError(f"the Dask scheduler at {address} has no workers after {DASK_CONNECT_TIMEOUT:g} s; "
-                                 f"start some with 'dask worker {address}'") from None
+        # without a worker the scenarios' broadcast fails deep in Dask and a function batch waits for ever;
+        # a cluster that starts workers only for queued work (adaptive, from zero) needs one started first
+        try:
+            client.wait_for_workers(1, timeout=DASK_CONNECT_TIMEOUT)
+        except TimeoutError:
+            raise InputError(f"the Dask scheduler at {address} has no workers after {DASK_CONNECT_TIMEOUT:g} s; "
+                             f"start some with 'dask worker {address}'") from None
         client.run(warm_up, warm_scenario(scenarios), algorithms)
         # a list of one, so that the table travels as one piece (scatter splits a dict by key)
         table = client.scatter([scenarios], broadcast=True)[0] if scenarios else None

@@ -207,22 +207,33 @@ _ANNOTATIONS = {cls: {f.name: str(f.type) for f in dataclasses.fields(cls)} for 
 _RENAMED = {"flight_seed": None}
 
 
+def upgraded(d: dict) -> dict:
+    """A parsed ``results.jsonl`` line with its values as :data:`RECORD_FORMAT` writes them (a copy).
+
+    Formats 1 and 2 wrote a seed sequence as ``[entropy, spawn_key]``; format 3 as
+    ``{"entropy", "spawn_key"}``. Nothing else differs.
+    """
+    d = dict(d)
+    fmt = d.get("format", 1)
+    if isinstance(fmt, int) and fmt < 3:
+        for name in ("wind_seed", "gust_seed"):
+            seed = d.get(name)
+            if isinstance(seed, list) and len(seed) == 2 and isinstance(seed[1], list):
+                d[name] = {"entropy": seed[0], "spawn_key": seed[1]}
+    return d
+
+
 def record_from_dict(d: dict, kind: str, where: str = "results.jsonl") -> RunRecord | FunctionRecord:
     """A record of batch ``kind`` (``paths`` or ``functions``) from one parsed ``results.jsonl`` line.
 
-    Reads format 2 and the untyped format 1 (no ``format`` key). Raises InputError naming
+    Reads format 3 and the older 2 and 1 (untyped, no ``format`` key). Raises InputError naming
     ``where`` for a newer format, a missing field or an unknown one.
     """
     cls = RunRecord if kind == "paths" else FunctionRecord
     fmt = d.get("format", 1)
     if not isinstance(fmt, int) or fmt > RECORD_FORMAT:
         raise InputError(f"{where}: record format {fmt!r} is newer than this flightcheck reads ({RECORD_FORMAT})")
-    body = {k: v for k, v in d.items() if k != "format" and not (fmt == 1 and k in _RENAMED)}
-    if fmt < 3:
-        for name in ("wind_seed", "gust_seed"):
-            seed = body.get(name)
-            if isinstance(seed, list) and len(seed) == 2 and isinstance(seed[1], list):
-                body[name] = {"entropy": seed[0], "spawn_key": seed[1]}
+    body = {k: v for k, v in upgraded(d).items() if k != "format" and not (fmt == 1 and k in _RENAMED)}
     unknown = set(body) - _FIELDS[cls]
     if unknown:
         raise InputError(f"{where}: unknown record field(s) {', '.join(sorted(unknown))} for a {kind} batch")

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -520,3 +521,16 @@ def test_an_empty_output_name_is_refused_not_taken_as_the_current_folder(capsys,
     monkeypatch.setitem(cli._COMMANDS, argv[0], _no_work)
     code, _, err = run(capsys, *argv)
     assert code == 2 and err.strip().startswith(f"flightcheck: error: {message}")
+
+
+def test_the_command_line_draws_with_agg_and_leaves_the_callers_backend_as_it_was(capsys, monkeypatch):
+    import flightcheck.cli as cli
+
+    seen = []
+    monkeypatch.setitem(cli._COMMANDS, "scenarios", lambda args: seen.append(os.environ.get("MPLBACKEND")) or 0)
+    monkeypatch.setenv("MPLBACKEND", "bogus")
+    assert run(capsys, "scenarios")[0] == 0
+    assert seen == ["agg"] and os.environ["MPLBACKEND"] == "bogus"
+    monkeypatch.delenv("MPLBACKEND")
+    run(capsys, "scenarios")
+    assert "MPLBACKEND" not in os.environ

@@ -337,6 +337,12 @@ def test_the_report_of_a_real_check_has_its_banner_limits_and_figures(tmp_path):
         with pytest.raises(KeyboardInterrupt):
             write_outputs(sc, result, tmp_path)
     assert not (tmp_path / "verdict.json").exists() and not (tmp_path / "report.html").exists()
+    # a verdict.json that links elsewhere (a shared folder) is written through, as every output is
+    shared = tmp_path / "shared.json"
+    shared.write_text("OLD")
+    (tmp_path / "verdict.json").symlink_to(shared)
+    write_outputs(sc, result, tmp_path)
+    assert (tmp_path / "verdict.json").is_symlink() and json.loads(shared.read_text())["feasible"] == result.feasible
 
 
 def test_zones_are_drawn_with_their_holes_on_the_map_and_in_the_profile():

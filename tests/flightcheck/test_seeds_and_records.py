@@ -89,5 +89,9 @@ def test_a_format_2_path_record_reads_its_list_seeds_as_format_3_writes_them():
     rec = record_from_dict(line, "paths")
     assert rec.wind_seed == {"entropy": 123, "spawn_key": [4, 0]} and rec.gust_seed == {"entropy": 123, "spawn_key": [4, 1]}
     assert record_from_dict(json.loads(json.dumps(rec.to_dict())), "paths") == rec
-    with pytest.raises(InputError, match="field 'wind_seed' must be dict | None"):
+    from flightcheck.batch import comparable
+
+    as_written = {**rec.to_dict(), "format": 2, "wind_seed": [123, [4, 0]], "gust_seed": [123, [4, 1]]}
+    assert comparable(as_written) == comparable(rec)  # a format 2 line compares equal to its record read back
+    with pytest.raises(InputError, match=r"field 'wind_seed' must be dict \| None, got 'garbage'"):
         record_from_dict({**rec.to_dict(), "wind_seed": "garbage"}, "paths")

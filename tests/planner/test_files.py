@@ -74,3 +74,48 @@ def test_a_text_file_is_read_with_universal_newlines_and_an_endless_one_is_refus
     assert read_text(crlf) == "t,x\n0,1\n1,2\n"
     with pytest.raises(InputError, match=r"^/dev/zero: larger than 256 MiB; expected a plan file$"):
         read_text("/dev/zero", "plan file")
+
+
+def test_a_full_non_blocking_pipe_is_waited_for_not_cut_short():
+    import threading
+
+    from planner.files import atomic_write_bytes
+
+    data = bytes(range(256)) * 4096  # 1 MiB, far more than a pipe holds
+    r, w = os.pipe()
+    os.set_blocking(w, False)  # as a parent process may leave it
+    got = bytearray()
+
+    def read_slowly():
+        import time
+
+        while chunk := os.read(r, 65536):
+            got.extend(chunk)
+            time.sleep(0.001)
+
+    reader = threading.Thread(target=read_slowly)
+    reader.start()
+    try:
+        atomic_write_bytes(f"/dev/fd/{w}", data)
+    finally:
+        os.close(w)
+        reader.join()
+        os.close(r)
+    assert bytes(got) == data
+
+
+def test_a_scenario_or_zone_file_too_large_is_refused_in_one_line(tmp_path, monkeypatch):
+    import planner.files
+    from planner.errors import InputError
+    from planner.scenario import Scenario
+    from planner.zones import read_geojson
+
+    monkeypatch.setattr(planner.files, "MAX_TEXT_BYTES", 64)
+    big = tmp_path / "big.toml"
+    big.write_text("# " + "x" * 100 + "\n")
+    with pytest.raises(InputError, match=r"big.toml: larger than 0 MiB; expected a scenario file"):
+        Scenario.load(big)
+    zones = tmp_path / "big.geojson"
+    zones.write_text('{"type": "FeatureCollection", "features": []}' + " " * 100)
+    with pytest.raises(InputError, match=r"big.geojson: larger than 0 MiB; expected a zone file"):
+        read_geojson(zones, None, str(zones))

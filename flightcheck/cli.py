@@ -447,7 +447,9 @@ def _check_outputs(args) -> None:
             raise InputError(f"{path}: {option} is a folder; expected a file name")
         if not path.name:
             raise InputError(f"{path}: {option} has no file name; expected a file such as plan.json")
-        if not (path.exists() and not path.is_file()):  # a stream (/dev/stdout) or a pipe is written as it is
+        from planner.files import written_in_place
+
+        if not written_in_place(path):  # a stream (/dev/stdout) or a pipe needs no writable folder
             _check_folder(path.parent, option, path)
         targets = [path]
     else:

@@ -23,6 +23,16 @@ def _stream_fd(path: Path) -> int | None:
     return None
 
 
+def written_in_place(path: str | os.PathLike) -> bool:
+    """Whether :func:`atomic_write_bytes` writes ``path`` as it is, not by a temporary file beside it:
+    one of this process's streams (``/dev/stdout``), or an existing file that is not a regular one (a pipe)."""
+    path = Path(path)
+    if _stream_fd(path) is not None:
+        return True
+    target = Path(os.path.realpath(path))
+    return target.exists() and not target.is_file()
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     """Write ``data`` to ``path`` so that readers see the old file or the whole new one.
 
@@ -49,14 +59,13 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
             for stream in (sys.stdout, sys.stderr):
                 stream.flush()
             _write_all(fd, data)
-            return path
-        target = Path(os.path.realpath(path))
-        if target.exists() and not target.is_file():
+        elif written_in_place(path):
             with open(path, "wb") as f:
                 f.write(data)
-            return path
-        target.parent.mkdir(parents=True, exist_ok=True)
-        _replace(target, data)
+        else:
+            target = Path(os.path.realpath(path))
+            target.parent.mkdir(parents=True, exist_ok=True)
+            _replace(target, data)
     except InputError:
         raise
     except OSError as exc:

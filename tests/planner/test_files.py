@@ -119,3 +119,15 @@ def test_a_scenario_or_zone_file_too_large_is_refused_in_one_line(tmp_path, monk
     zones.write_text('{"type": "FeatureCollection", "features": []}' + " " * 100)
     with pytest.raises(InputError, match=r"big.geojson: larger than 0 MiB; expected a zone file"):
         read_geojson(zones, None, str(zones))
+
+
+def test_streams_and_pipes_are_written_in_place_and_files_by_rename(tmp_path):
+    from planner.files import written_in_place
+
+    regular = tmp_path / "plan.json"
+    assert not written_in_place(regular)  # not there yet: made by rename
+    regular.write_text("{}")
+    assert not written_in_place(regular)
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    assert written_in_place(fifo) and written_in_place("/dev/stdout") and written_in_place("/dev/fd/2")

@@ -446,7 +446,7 @@ def write_outputs(scenario, result: CheckResult, output_dir) -> dict[str, Path]:
         try:
             if result.path is not None:
                 zones = tuple(z for z in scenario.zones if not any(z is i for i in inclusion))
-                zones, left_out = missions.fence_zones(result.path, zones, scenario)
+                zones, left_out = missions.fence_zones(missions.flown_path(result.path, end), zones, scenario)
                 note_fence_left_out(left_out, "mission.plan")
                 files["mission"] = missions.write_qgc_plan(
                     out / "mission.plan", result.path, scenario.frame, scenario.terrain, altitude=altitude,

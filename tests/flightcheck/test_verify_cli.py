@@ -517,6 +517,13 @@ def test_export_reads_back_by_the_format_it_wrote_and_fences_the_way_home(tmp_pa
     run(["export", SITE, plan, "--format", "qgc", "--end", "rtl", "--output", tmp_path / "rtl.plan"], capsys)
     # the fence is chosen for the path with its level flight home
     assert fenced[0].shape == (len(P) + 1, 3) and np.array_equal(fenced[0][-1], [*P[0, :2], P[-1, 2]])
+    # and so for a returning mission that verify writes back
+    run(["export", SITE, plan, "--format", "qgc", "--end", "rtl", "--output", tmp_path / "back.plan"], capsys)
+    fenced.clear()
+    run(["verify", SITE, tmp_path / "back.plan", "--no-fly", "--output-dir", tmp_path / "out"], capsys)
+    assert (tmp_path / "out" / "mission.plan").exists()
+    back = load_subject(tmp_path / "back.plan", site).points
+    assert np.array_equal(fenced[0][:-1], back) and np.array_equal(fenced[0][-1], [*back[0, :2], back[-1, 2]])
 
 
 def test_a_lat_lon_track_on_a_site_without_a_geo_frame_is_bad_input(tmp_path, capsys):

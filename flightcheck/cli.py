@@ -65,6 +65,8 @@ MAX_POP_SIZE = 100_000
 MAX_RUNS = 100_000
 MAX_DIM = 10_000
 MAX_WORKERS = 1_024
+#: A week, s: a cluster's queue can hold a job for days, and no wait is for ever.
+MAX_WORKER_WAIT = 7 * 24 * 3600.0
 MAX_WIND_SAMPLES = 10_000
 #: Iterations and evaluations of one run: far beyond any study (the paper's are 200 and 6 000), and
 #: a slip of digits would otherwise run for ever.
@@ -316,6 +318,10 @@ def _executor_options(parser) -> None:
                        help="local processes (default one per core)")
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="run on the Dask cluster whose scheduler is at ADDRESS (tcp://HOST:PORT)")
+    parser.add_argument("--worker-wait", type=_number("--worker-wait", cast=float, hi=MAX_WORKER_WAIT, unit="s"),
+                        default=None, metavar="SECONDS",
+                        help="with --scheduler: how long to wait for a first worker when the cluster has none, "
+                             "as an adaptive one starts them for the queued runs (default 60)")
     parser.add_argument("--resume", action="store_true",
                         help="continue the batch in --output-dir: keep the recorded runs, run the missing ones")
 
@@ -797,15 +803,28 @@ def _functions_batch(args, algorithms) -> int:
     from flightcheck.batch import run_function_batch
 
     variants = ["plain", "shifted"] if args.preset == "paper" else ["shifted" if args.shifted else "plain"]
+    worker_wait = _worker_wait("functions", args)
     progress = _Progress("functions")
     outcome = run_function_batch(dims=args.dims, runs=args.runs, variants=variants, algorithms=algorithms,
                                  pop_size=args.pop_size, iterations=args.iterations, seed=args.seed,
                                  output_dir=args.output_dir, workers=args.workers, scheduler=args.scheduler,
-                                 resume=args.resume, progress=progress, log=_batch_log("functions"))
+                                 worker_wait=worker_wait, resume=args.resume, progress=progress,
+                                 log=_batch_log("functions"))
     progress.close()
     print(f"functions: {outcome.computed} run(s) now, {outcome.skipped} recorded before, {outcome.wall_time:.1f} s")
     _print_files(outcome.files)
     return EXIT_FEASIBLE
+
+
+def _worker_wait(command: str, args) -> float:
+    """``--worker-wait`` or its default; an :class:`InputError` when it is given without ``--scheduler``."""
+    from flightcheck.batch.executor import DEFAULT_WORKER_WAIT
+
+    if args.worker_wait is None:
+        return DEFAULT_WORKER_WAIT
+    if args.scheduler is None:
+        raise InputError(f"{command}: --worker-wait is the wait for a Dask worker; it needs --scheduler")
+    return args.worker_wait
 
 
 def _batch_log(label: str):
@@ -826,6 +845,7 @@ def _cmd_batch(args) -> int:
     scenarios = args.scenarios or (list(PAPER_CASES) if preset else None)
     if not scenarios:
         raise InputError("batch: give at least one SCENARIO, or --preset paper")
+    worker_wait = _worker_wait("batch", args)
     algorithms = _algorithm_list(args.algorithms)
     protocol = args.protocol or ("both" if preset else "paper")
     protocols = ["paper", "budget"] if protocol == "both" else [protocol]
@@ -845,7 +865,8 @@ def _cmd_batch(args) -> int:
     progress = _Progress("batch")
     outcome = run_batch(scenarios, algorithms=algorithms, runs=args.runs or 30, protocols=protocols,
                         settings=settings, output_dir=args.output_dir, workers=args.workers,
-                        scheduler=args.scheduler, resume=args.resume, progress=progress, log=_batch_log("batch"))
+                        scheduler=args.scheduler, worker_wait=worker_wait, resume=args.resume, progress=progress,
+                        log=_batch_log("batch"))
     progress.close()
     print(f"batch: {outcome.computed} run(s) now, {outcome.skipped} recorded before, {outcome.wall_time:.1f} s")
     for r in outcome.summary:

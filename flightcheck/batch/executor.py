@@ -4,28 +4,40 @@
 task's records back in this process as it finishes. :func:`local_executor` is a process pool
 whose workers die with the batch; :func:`dask_executor` is ``Client.get_executor()`` on a
 running scheduler. Tasks name their scenario; each worker is given the batch's scenarios once
-(a local worker by its pool initializer, a Dask worker as one broadcast piece of data), so a
-task pickles no Scenario and workers keep no other batch state.
+(a local worker by its pool initializer, a Dask worker as one piece of data that every task
+depends on), so a task pickles no Scenario and workers keep no other batch state.
+
+On Dask the batch keeps a backlog of tasks queued at the scheduler (:data:`DASK_BACKLOG`, or
+twice the cluster's threads when that is more, counted again as workers come and go), so that an
+adaptive cluster sees the work waiting and starts workers for it, from none at all.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import math
 import os
 import sys
 import threading
+import time
 import warnings
 from typing import Callable, Sequence
 
 from flightcheck.batch.runner import install_scenarios, run_task, warm_up
 from planner.errors import InputError
 
-__all__ = ["DASK_CONNECT_TIMEOUT", "START_METHOD_ENV", "check_scheduler", "dask_executor", "default_workers",
+__all__ = ["DASK_BACKLOG", "DASK_CONNECT_TIMEOUT", "DEFAULT_WORKER_WAIT", "START_METHOD_ENV", "check_scheduler", "dask_executor", "default_workers",
            "die_with_parent", "local_executor", "run_tasks", "start_method", "warm_scenario"]
 
 #: Seconds to wait for a Dask scheduler to answer.
 DASK_CONNECT_TIMEOUT = 10.0
+#: Seconds a batch waits for the first worker of a Dask cluster that has none (``--worker-wait``).
+DEFAULT_WORKER_WAIT = 60.0
+#: Tasks a Dask batch keeps queued at least: what an adaptive cluster sizes itself on.
+DASK_BACKLOG = 256
+#: Seconds between two counts of a Dask cluster's threads while a batch runs.
+_RECOUNT_SECONDS = 1.0
 #: Environment variable that picks how local workers start (``fork`` or ``spawn``), overriding
 #: :func:`start_method`'s choice.
 START_METHOD_ENV = "FLIGHTCHECK_START_METHOD"
@@ -40,7 +52,7 @@ def default_workers() -> int:
 
 
 def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callable[[object, list], None], *,
-              window: int = 4, todo: dict | None = None, scenarios=None) -> None:
+              window: int | Callable[[], int] = 4, todo: dict | None = None, scenarios=None) -> None:
     """Run ``tasks`` on ``executor`` (None: in this process) and call ``on_records(task, records)`` as each ends.
 
     Parameters
@@ -49,8 +61,9 @@ def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callabl
     tasks : sequence of PathTask or FunctionTask
     on_records : callable
         Called in this process, one task at a time, in completion order.
-    window : int
-        Tasks in flight at once: a kill loses little, and memory stays flat.
+    window : int or callable
+        Tasks in flight at once: a kill loses little, and memory stays flat. A callable is asked
+        again after each task ends (a cluster that grows or shrinks).
     todo : dict, optional
         ``{task: frozenset of keys}`` for tasks of which only some records are missing.
     scenarios : dict or Dask Future, optional
@@ -66,13 +79,19 @@ def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callabl
     pending = iter(tasks)
     running: dict = {}
 
-    def submit_next() -> None:
+    def submit_next() -> bool:
         task = next(pending, None)
-        if task is not None:
-            running[executor.submit(run_task, task, todo.get(task), scenarios)] = task
+        if task is None:
+            return False
+        running[executor.submit(run_task, task, todo.get(task), scenarios)] = task
+        return True
 
-    for _ in range(window):
-        submit_next()
+    def fill() -> None:
+        size = window() if callable(window) else window
+        while len(running) < size and submit_next():
+            pass
+
+    fill()
     try:
         while running:
             done, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
@@ -89,7 +108,7 @@ def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callabl
                                          f"failed to start says why above)") from exc
                     raise
                 on_records(task, records)
-                submit_next()
+            fill()
     except BaseException:
         for fut in running:
             fut.cancel()
@@ -259,15 +278,22 @@ def _in_this_process(location: str) -> bool:
 
 
 @contextlib.contextmanager
-def dask_executor(address: str, scenarios: dict | None = None, algorithms=None):
+def dask_executor(address: str, scenarios: dict | None = None, algorithms=None, *,
+                  worker_wait: float = DEFAULT_WORKER_WAIT, log: Callable[[str], object] | None = None):
     """``Client.get_executor()`` on the Dask scheduler at ``address``, its workers' kernels loaded first.
 
     The kernels are those of ``algorithms`` (default every registered optimizer), planned on the
-    first of ``scenarios``.
+    first of ``scenarios``, on the workers there are now; a worker that joins later loads them
+    with its first task, outside the run's timed part.
 
-    Yields ``(executor, threads, table)``: the executor, the cluster's worker threads, and a
-    future of ``scenarios`` broadcast to every worker (None without scenarios), to pass to
-    :func:`run_tasks` so that each worker receives the scenarios once, not with every task.
+    A cluster without a worker is given the scenarios as a queued task, which is what makes an
+    adaptive cluster (dask-jobqueue, Kubernetes) start one; the batch then waits up to
+    ``worker_wait`` seconds for it, and says so on ``log``.
+
+    Yields ``(executor, threads, backlog, table)``: the executor; the cluster's worker threads
+    when the batch starts; a callable giving the number of tasks to keep submitted (:data:`DASK_BACKLOG`, or twice the cluster's threads when that is more); and
+    a future of ``scenarios`` (None without scenarios), to pass to :func:`run_tasks` so that each
+    worker receives the scenarios once, not with every task.
     """
     try:
         from distributed import Client
@@ -279,16 +305,41 @@ def dask_executor(address: str, scenarios: dict | None = None, algorithms=None):
         raise InputError(f"cannot connect to the Dask scheduler at {address}: {type(exc).__name__}: "
                          f"{str(exc).splitlines()[0] if str(exc) else 'no answer a Dask scheduler gives'}") from None
     try:
-        # without a worker the scenarios' broadcast fails deep in Dask and a function batch waits for ever;
-        # a cluster that starts workers only for queued work (adaptive, from zero) needs one started first
-        try:
-            client.wait_for_workers(1, timeout=DASK_CONNECT_TIMEOUT)
-        except TimeoutError:
-            raise InputError(f"the Dask scheduler at {address} has no workers after {DASK_CONNECT_TIMEOUT:g} s; "
-                             f"start some with 'dask worker {address}'") from None
-        client.run(warm_up, warm_scenario(scenarios), algorithms)
-        # a list of one, so that the table travels as one piece (scatter splits a dict by key)
-        table = client.scatter([scenarios], broadcast=True)[0] if scenarios else None
-        yield client.get_executor(pure=False), sum(client.nthreads().values()) or 1, table
+        if client.nthreads():
+            client.run(warm_up, warm_scenario(scenarios), algorithms)
+            # a list of one, so that the table travels as one piece (scatter splits a dict by key)
+            table = client.scatter([scenarios], broadcast=True)[0] if scenarios else None
+        else:
+            # scatter needs a worker to put the data on; a task does not, and an adaptive cluster
+            # starts workers for queued tasks only
+            queued = client.submit(_as_given, scenarios, pure=False)
+            table = queued if scenarios else None
+            if log is not None:
+                log(f"the Dask scheduler at {address} has no worker yet: waiting up to {worker_wait:g} s for one "
+                    f"(--worker-wait)")
+            try:
+                client.wait_for_workers(1, timeout=worker_wait)
+            except TimeoutError:
+                raise InputError(f"the Dask scheduler at {address} has no workers after {worker_wait:g} s; start "
+                                 f"some with 'dask worker {address}', or wait longer with --worker-wait") from None
+        yield client.get_executor(pure=False), sum(client.nthreads().values()), _backlog(client), table
     finally:
         client.close()
+
+
+def _as_given(value):
+    """``value`` itself: as a Dask task, data that waits at the scheduler for a worker to hold it."""
+    return value
+
+
+def _backlog(client) -> Callable[[], int]:
+    """The tasks a batch keeps submitted to ``client``'s cluster, its threads counted at most once a second."""
+    counted = [-math.inf, 0]
+
+    def backlog() -> int:
+        now = time.monotonic()
+        if now - counted[0] >= _RECOUNT_SECONDS:
+            counted[:] = [now, sum(client.nthreads().values())]
+        return max(DASK_BACKLOG, 2 * counted[1])
+
+    return backlog

@@ -5,13 +5,14 @@ from __future__ import annotations
 import contextlib
 import errno
 import json
+import math
 import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
-from flightcheck.batch.executor import (check_scheduler, dask_executor, default_workers, local_executor, run_tasks,
+from flightcheck.batch.executor import (DEFAULT_WORKER_WAIT, check_scheduler, dask_executor, default_workers, local_executor, run_tasks,
                                        warm_scenario)
 from flightcheck.batch.grid import Settings, function_grid, path_grid
 from flightcheck.batch.store import MANIFEST_FILE, RESULTS_FILE, ResultStore, check_manifest
@@ -51,16 +52,18 @@ class BatchOutcome:
     wall_time: float = 0.0
 
 
-def _execute(tasks, on_records, todo, *, workers, scheduler, scenarios, algorithms, log, skipped, store) -> None:
+def _execute(tasks, on_records, todo, *, workers, scheduler, worker_wait, scenarios, algorithms, log, skipped,
+             store) -> None:
     """Run ``tasks`` in this process, on local processes, or on the Dask cluster at ``scheduler``.
 
     ``scenarios`` is ``{name: Scenario}`` (path batches; the first warms the kernels up) or None;
     the kernels of ``algorithms`` are loaded before any run.
     """
     if scheduler is not None:
-        with dask_executor(scheduler, scenarios, algorithms) as (executor, threads, table):
-            _say(log, tasks, skipped, store, f"the Dask cluster at {scheduler} ({threads} threads)")
-            run_tasks(executor, tasks, on_records, window=max(4, 2 * threads), todo=todo, scenarios=table)
+        with dask_executor(scheduler, scenarios, algorithms, worker_wait=worker_wait, log=log) as (
+                executor, threads, backlog, table):
+            _say(log, tasks, skipped, store, f"the Dask cluster at {scheduler} ({threads} threads now)")
+            run_tasks(executor, tasks, on_records, window=backlog, todo=todo, scenarios=table)
         return
     workers = default_workers() if workers is None else int(workers)
     _say(log, tasks, skipped, store, f"{workers} local process(es)")
@@ -126,7 +129,7 @@ def _batch_folder(out: Path, scheduler: str | None):
         yield
 
 
-def _run(tasks, kind: str, out: Path, manifest: dict, *, workers, scheduler, resume, progress, log,
+def _run(tasks, kind: str, out: Path, manifest: dict, *, workers, scheduler, worker_wait, resume, progress, log,
          scenarios=None) -> tuple:
     """Run the ``tasks`` of a batch into ``out`` (held by :func:`_batch_folder`): ``(records, computed, skipped, wall)``."""
     algorithms = manifest["algorithms"]
@@ -161,8 +164,8 @@ def _run(tasks, kind: str, out: Path, manifest: dict, *, workers, scheduler, res
 
     try:
         if todo_tasks:
-            _execute(todo_tasks, on_records, todo, workers=workers, scheduler=scheduler, scenarios=scenarios,
-                     algorithms=algorithms, log=log, skipped=skipped, store=store)
+            _execute(todo_tasks, on_records, todo, workers=workers, scheduler=scheduler, worker_wait=worker_wait,
+                     scenarios=scenarios, algorithms=algorithms, log=log, skipped=skipped, store=store)
         else:
             _say(log, todo_tasks, skipped, store, "no worker: nothing to run")
     finally:
@@ -240,6 +243,15 @@ def _check_algorithms(algorithms) -> list[str]:
     return algorithms
 
 
+def _seconds(name: str, v) -> float:
+    """``v`` as a positive, finite number of seconds, or an InputError naming ``name``."""
+    import numbers
+
+    if isinstance(v, bool) or not isinstance(v, numbers.Real) or not 0 < v < math.inf:
+        raise InputError(f"{name} must be a positive number of seconds, got {v!r}")
+    return float(v)
+
+
 def _positive(name: str, v) -> int:
     from flightcheck.batch.grid import _positive_int
 
@@ -256,6 +268,7 @@ def run_batch(
     *,
     workers: int | None = None,
     scheduler: str | None = None,
+    worker_wait: float = DEFAULT_WORKER_WAIT,
     resume: bool = False,
     write_report: bool = True,
     progress: Callable[[int, int], object] | None = None,
@@ -282,6 +295,9 @@ def run_batch(
         Local processes (spawned); 1 runs in this process. Default one per core.
     scheduler : str, optional
         Address of a running Dask scheduler (``tcp://HOST:PORT``); replaces local workers.
+    worker_wait : float
+        Seconds to wait for a worker when the scheduler has none (an adaptive cluster starts
+        them for the batch's queued tasks); then an :class:`InputError`.
     resume : bool
         Continue the batch in ``output_dir``: recorded runs are kept, missing ones run.
         Without it an ``output_dir`` that already holds results is an error.
@@ -309,6 +325,7 @@ def run_batch(
         raise InputError(f"two scenarios share a name ({', '.join(names)}); runs are keyed by name")
     algorithms = _check_algorithms(algorithms)
     runs = _positive("runs", runs)
+    worker_wait = _seconds("worker_wait", worker_wait)
     protocols = list(dict.fromkeys(protocols))
     for p in protocols:
         settings.limits(p)
@@ -326,7 +343,7 @@ def run_batch(
     out = Path(output_dir)
     with _batch_folder(out, scheduler):
         records, computed, skipped, wall = _run(tasks, "paths", out, manifest, workers=workers, scheduler=scheduler,
-                                                resume=resume, progress=progress, log=log,
+                                                worker_wait=worker_wait, resume=resume, progress=progress, log=log,
                                                 scenarios={s.name: s for s in loaded})
         from flightcheck import stats
 
@@ -362,6 +379,7 @@ def run_function_batch(
     *,
     workers: int | None = None,
     scheduler: str | None = None,
+    worker_wait: float = DEFAULT_WORKER_WAIT,
     resume: bool = False,
     write_report: bool = True,
     progress: Callable[[int, int], object] | None = None,
@@ -373,11 +391,13 @@ def run_function_batch(
     Writes ``results.jsonl``, ``summary.csv``/``summary.json`` (one row per function, dimension,
     variant and algorithm, with the rank-sum p-value against SCHHO) and ``report.html``/``report.md``.
     Run ``r`` of each cell is seeded by :func:`planner.functions.study_entropy`, as
-    :func:`planner.functions.run_study` seeds it.
+    :func:`planner.functions.run_study` seeds it. ``workers``, ``scheduler``, ``worker_wait``,
+    ``resume``, ``write_report``, ``progress`` and ``log`` are as :func:`run_batch`'s.
     """
     write_report = _renamed_report(report, write_report)
     algorithms = _check_algorithms(algorithms)
     runs = _positive("runs", runs)
+    worker_wait = _seconds("worker_wait", worker_wait)
     dims = [int(n) for n in dims]
     if not dims or min(dims) <= 0:
         raise InputError(f"dims must be positive integers, got {dims}")
@@ -402,7 +422,8 @@ def run_function_batch(
     out = Path(output_dir)
     with _batch_folder(out, scheduler):
         records, computed, skipped, wall = _run(tasks, "functions", out, manifest, workers=workers,
-                                                scheduler=scheduler, resume=resume, progress=progress, log=log)
+                                                scheduler=scheduler, worker_wait=worker_wait, resume=resume,
+                                                progress=progress, log=log)
         from flightcheck import stats
 
         summary = stats.summarise_functions(records, algorithms)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from flightcheck import batch
-from flightcheck.batch import ResultStore, Settings, comparable, run_batch
+from flightcheck.batch import ResultStore, Settings, comparable, run_batch, run_function_batch
 from flightcheck.cli import main
 from planner.errors import InputError
 
@@ -217,14 +217,60 @@ def test_a_service_that_is_not_dask_is_an_input_error(tmp_path, monkeypatch):
 
 
 @pytest.mark.dask
-def test_a_scheduler_without_workers_is_an_input_error(tmp_path, monkeypatch):
+@pytest.mark.parametrize("kind", ["paths", "functions"])
+def test_a_scheduler_that_gets_no_worker_is_an_input_error(tmp_path, kind):
     from distributed import LocalCluster
 
-    monkeypatch.setattr(batch.executor, "DASK_CONNECT_TIMEOUT", 1.0)
     with LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster:
-        with pytest.raises(InputError, match="has no workers after 1 s; start some with 'dask worker"):
-            run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), tmp_path / "out",
-                      write_report=False, scheduler=cluster.scheduler_address)
+        with pytest.raises(InputError, match=r"has no workers after 0.5 s; start some with 'dask worker .*', or wait "
+                                             r"longer with --worker-wait"):
+            if kind == "paths":
+                run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), tmp_path / "out",
+                          write_report=False, scheduler=cluster.scheduler_address, worker_wait=0.5)
+            else:
+                run_function_batch(dims=(2,), runs=1, variants=("plain",), algorithms=["pso"], iterations=2,
+                                   output_dir=tmp_path / "out", write_report=False,
+                                   scheduler=cluster.scheduler_address, worker_wait=0.5)
+
+
+@pytest.mark.dask
+def test_an_adaptive_cluster_from_no_worker_runs_the_batch(reference, tmp_path):
+    from distributed import LocalCluster
+
+    said = []
+    with LocalCluster(n_workers=0, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        # as dask-jobqueue's clusters do: workers only for queued work
+        cluster.adapt(minimum=0, maximum=2, interval="100ms")
+        res = small_batch(tmp_path, scheduler=cluster.scheduler_address, worker_wait=30, log=said.append)
+    assert by_key(res.records) == by_key(reference.records)
+    assert any("has no worker yet: waiting up to 30 s for one" in line for line in said), said
+
+
+@pytest.mark.parametrize("bad", [0, -1.0, float("nan"), float("inf"), "60", True])
+def test_a_bad_worker_wait_is_an_input_error(tmp_path, bad):
+    with pytest.raises(InputError, match="worker_wait must be a positive number of seconds"):
+        run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), tmp_path / "out",
+                  write_report=False, worker_wait=bad)
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_window_of_tasks_in_flight_follows_a_growing_cluster():
+    from flightcheck.batch.grid import FunctionTask
+
+    done, in_flight = [], []
+
+    class Immediate(cf.Executor):  # every task finished as it is submitted
+        def submit(self, fn, *args, **kwargs):
+            in_flight.append(len(in_flight) - len(done) + 1)
+            future = cf.Future()
+            future.set_result(["record"])
+            return future
+
+    tasks = [FunctionTask("sphere", 2, "plain", "pso", run) for run in range(6)]
+    sizes = iter([1, 1])  # a cluster of one thread, then of more
+    batch.executor.run_tasks(Immediate(), tasks, lambda task, records: done.append(task),
+                             window=lambda: next(sizes, 3))
+    assert len(done) == 6 and in_flight == [1, 1, 1, 2, 3, 1]
 
 
 def test_a_second_batch_into_a_folder_being_written_is_refused(tmp_path):

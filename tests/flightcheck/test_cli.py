@@ -312,6 +312,8 @@ def test_a_usage_error_is_one_clean_line_naming_the_command_once(capsys):
     (["functions", "--dims", "30,100000000"], "argument --dims: expected integers in [1, 10000]"),
     (["functions", "--runs", "x"], "argument --runs"),
     (["functions", "--pop-size", "-1"], "argument --pop-size"),
+    (["batch", "paper-case1", "--worker-wait", "0"], "argument --worker-wait: must be a number in (0, 604800] s"),
+    (["functions", "--worker-wait", "nan"], "argument --worker-wait"),
 ])
 def test_every_numeric_option_is_checked_when_parsed(capsys, monkeypatch, argv, needle):
     from flightcheck import cli
@@ -337,6 +339,9 @@ def test_every_numeric_option_is_checked_when_parsed(capsys, monkeypatch, argv, 
      "--no-fly judges the subject as given: --seed applies to a flight"),
     (["functions", "--algorithms", " "], "--algorithms: expected names separated by commas"),
     (["functions", "--dims", "2,2"], "argument --dims: expected each dimension once, got '2,2'"),
+    (["batch", "paper-case1", "--worker-wait", "5"], "batch: --worker-wait is the wait for a Dask worker; it needs "
+                                                     "--scheduler"),
+    (["functions", "--worker-wait", "5", "--workers", "2"], "functions: --worker-wait is the wait for a Dask worker"),
 ])
 def test_options_that_would_be_ignored_are_refused_before_any_work(capsys, tmp_path, argv, needle):
     code, _, err = run(capsys, *argv, "--output-dir", str(tmp_path / "out"))

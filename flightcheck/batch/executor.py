@@ -24,7 +24,7 @@ import time
 import warnings
 from typing import Callable, Sequence
 
-from flightcheck.batch.runner import install_scenarios, run_task, warm_up
+from flightcheck.batch.runner import install_scenarios, other_code, run_task, warm_up, worker_code
 from planner.errors import InputError
 
 __all__ = ["DASK_BACKLOG", "DASK_CONNECT_TIMEOUT", "DEFAULT_WORKER_WAIT", "START_METHOD_ENV", "check_scheduler", "dask_executor", "default_workers",
@@ -52,7 +52,8 @@ def default_workers() -> int:
 
 
 def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callable[[object, list], None], *,
-              window: int | Callable[[], int] = 4, todo: dict | None = None, scenarios=None) -> None:
+              window: int | Callable[[], int] = 4, todo: dict | None = None, scenarios=None,
+              code: str | None = None) -> None:
     """Run ``tasks`` on ``executor`` (None: in this process) and call ``on_records(task, records)`` as each ends.
 
     Parameters
@@ -70,6 +71,9 @@ def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callabl
         Handed to every task's :func:`~flightcheck.batch.runner.run_task`: the ``{name: Scenario}``
         table (in this process), a Dask future of it (resolved on the worker, where it is held
         once), or None where each worker has the table installed (a :func:`local_executor`).
+    code : str, optional
+        The batch's code digest, which every task checks its process runs (workers that are not
+        this process's children).
     """
     todo = todo or {}
     if executor is None:
@@ -83,7 +87,7 @@ def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callabl
         task = next(pending, None)
         if task is None:
             return False
-        running[executor.submit(run_task, task, todo.get(task), scenarios)] = task
+        running[executor.submit(run_task, task, todo.get(task), scenarios, code)] = task
         return True
 
     def fill() -> None:
@@ -279,7 +283,8 @@ def _in_this_process(location: str) -> bool:
 
 @contextlib.contextmanager
 def dask_executor(address: str, scenarios: dict | None = None, algorithms=None, *,
-                  worker_wait: float = DEFAULT_WORKER_WAIT, log: Callable[[str], object] | None = None):
+                  worker_wait: float = DEFAULT_WORKER_WAIT, log: Callable[[str], object] | None = None,
+                  code: str | None = None):
     """``Client.get_executor()`` on the Dask scheduler at ``address``, its workers' kernels loaded first.
 
     The kernels are those of ``algorithms`` (default every registered optimizer), planned on the
@@ -288,7 +293,8 @@ def dask_executor(address: str, scenarios: dict | None = None, algorithms=None, 
 
     A cluster without a worker is given the scenarios as a queued task, which is what makes an
     adaptive cluster (dask-jobqueue, Kubernetes) start one; the batch then waits up to
-    ``worker_wait`` seconds for it, and says so on ``log``.
+    ``worker_wait`` seconds for it, and says so on ``log``. With ``code``, the batch's code
+    digest, a worker that runs other code is an :class:`InputError` before any run.
 
     Yields ``(executor, threads, backlog, table)``: the executor; the cluster's worker threads
     when the batch starts; a callable giving the number of tasks to keep submitted (:data:`DASK_BACKLOG`, or twice the cluster's threads when that is more); and
@@ -306,6 +312,10 @@ def dask_executor(address: str, scenarios: dict | None = None, algorithms=None, 
                          f"{str(exc).splitlines()[0] if str(exc) else 'no answer a Dask scheduler gives'}") from None
     try:
         if client.nthreads():
+            if code is not None:
+                for worker, theirs in sorted(client.run(worker_code).items()):
+                    if theirs != code:
+                        raise other_code(worker, theirs, code)
             client.run(warm_up, warm_scenario(scenarios), algorithms)
             # a list of one, so that the table travels as one piece (scatter splits a dict by key)
             table = client.scatter([scenarios], broadcast=True)[0] if scenarios else None

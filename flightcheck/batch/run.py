@@ -60,10 +60,11 @@ def _execute(tasks, on_records, todo, *, workers, scheduler, worker_wait, scenar
     the kernels of ``algorithms`` are loaded before any run.
     """
     if scheduler is not None:
-        with dask_executor(scheduler, scenarios, algorithms, worker_wait=worker_wait, log=log) as (
+        code = code_digest()  # a worker is its own install: it must run this code
+        with dask_executor(scheduler, scenarios, algorithms, worker_wait=worker_wait, log=log, code=code) as (
                 executor, threads, backlog, table):
             _say(log, tasks, skipped, store, f"the Dask cluster at {scheduler} ({threads} threads now)")
-            run_tasks(executor, tasks, on_records, window=backlog, todo=todo, scenarios=table)
+            run_tasks(executor, tasks, on_records, window=backlog, todo=todo, scenarios=table, code=code)
         return
     workers = default_workers() if workers is None else int(workers)
     _say(log, tasks, skipped, store, f"{workers} local process(es)")

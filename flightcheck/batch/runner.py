@@ -12,8 +12,8 @@ from flightcheck.batch.grid import FunctionTask, PathTask
 from flightcheck.batch.records import FunctionRecord, RunRecord
 from flightcheck.seeds import run_seed, seed_doc, wind_seeds
 
-__all__ = ["HISTORY_POINTS", "can_measure_memory", "install_scenarios", "peak_rss", "run_task", "subsample",
-           "traced_peak", "warm_up"]
+__all__ = ["HISTORY_POINTS", "can_measure_memory", "check_code", "install_scenarios", "other_code", "peak_rss",
+           "run_task", "subsample", "traced_peak", "warm_up", "worker_code"]
 
 #: Points of each run's convergence history kept in the store.
 HISTORY_POINTS = 50
@@ -31,7 +31,40 @@ def install_scenarios(scenarios: dict) -> None:
     _SCENARIOS.update(scenarios)
 
 
-def run_task(task, only: frozenset | None = None, scenarios: dict | None = None) -> list:
+#: This process's code digest (:func:`flightcheck.batch.run.code_digest`), once worked out.
+_WORKER_CODE: list = []
+
+
+def worker_code() -> str:
+    """The code digest of this process (:func:`flightcheck.batch.run.code_digest`), worked out once."""
+    if not _WORKER_CODE:
+        from flightcheck.batch.run import code_digest
+
+        _WORKER_CODE.append(code_digest())
+    return _WORKER_CODE[0]
+
+
+def other_code(worker: str, code: str, expected: str):
+    """The :class:`InputError` for a Dask ``worker`` whose code digest ``code`` is not the batch's ``expected``.
+
+    A Dask worker is started from its own install: one left at another version would compute
+    the runs with other code than the batch's ``batch.json`` names.
+    """
+    from planner.errors import InputError
+
+    return InputError(f"the Dask worker {worker} runs other flightcheck code ({code}) than this batch ({expected}); "
+                      f"install the same flightcheck on every worker")
+
+
+def check_code(expected: str) -> None:
+    """:func:`other_code`'s error unless this process runs the code whose digest is ``expected``."""
+    if worker_code() != expected:
+        import socket
+
+        raise other_code(f"on {socket.gethostname()}", worker_code(), expected)
+
+
+def run_task(task, only: frozenset | None = None, scenarios: dict | None = None, code: str | None = None) -> list:
     """The records of ``task`` (only those whose keys are in ``only``, when given).
 
     Parameters
@@ -41,7 +74,11 @@ def run_task(task, only: frozenset | None = None, scenarios: dict | None = None)
     scenarios : dict, optional
         ``{name: Scenario}`` holding the task's scenario; default the table of
         :func:`install_scenarios`.
+    code : str, optional
+        The batch's code digest, which this process must run (:func:`check_code`).
     """
+    if code is not None:
+        check_code(code)
     if isinstance(task, FunctionTask):
         return [_function_record(task)]
     table = _SCENARIOS if scenarios is None else scenarios

@@ -246,6 +246,32 @@ def test_an_adaptive_cluster_from_no_worker_runs_the_batch(reference, tmp_path):
     assert any("has no worker yet: waiting up to 30 s for one" in line for line in said), said
 
 
+@pytest.mark.dask
+def test_a_dask_worker_on_other_code_is_an_input_error(tmp_path, monkeypatch):
+    from distributed import LocalCluster
+
+    # the workers of this cluster are threads of this process: their digest is this module state
+    monkeypatch.setattr(batch.runner, "_WORKER_CODE", ["0123456789ab"])
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with pytest.raises(InputError, match=r"the Dask worker .* runs other flightcheck code \(0123456789ab\) "
+                                             r"than this batch \([0-9a-f]{12}\); install the same flightcheck"):
+            run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), tmp_path / "out",
+                      write_report=False, scheduler=cluster.scheduler_address)
+    assert not (tmp_path / "out" / "results.jsonl").exists()
+
+
+@pytest.mark.dask
+def test_a_dask_worker_that_joins_on_other_code_is_an_input_error(tmp_path, monkeypatch):
+    from distributed import LocalCluster
+
+    monkeypatch.setattr(batch.runner, "_WORKER_CODE", ["0123456789ab"])
+    with LocalCluster(n_workers=0, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        cluster.adapt(minimum=0, maximum=1, interval="100ms")
+        with pytest.raises(InputError, match=r"runs other flightcheck code \(0123456789ab\)"):
+            run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), tmp_path / "out",
+                      write_report=False, scheduler=cluster.scheduler_address, worker_wait=30)
+
+
 @pytest.mark.parametrize("bad", [0, -1.0, float("nan"), float("inf"), "60", True])
 def test_a_bad_worker_wait_is_an_input_error(tmp_path, bad):
     with pytest.raises(InputError, match="worker_wait must be a positive number of seconds"):

@@ -1,6 +1,6 @@
 """Batch overhead and throughput: time per run against bare plan(), 1 against 2 local workers, worker start-up.
 
-    python benchmarks/bench_batch.py [--runs 5] [--repeats 3] [--skip-paper] [--keep DIR]
+    python benchmarks/bench_batch.py [--runs 5] [--repeats 3] [--skip-paper] [--keep DIR] [--dask]
 
 Targets (issue 12): a plan-stage batch on one worker (memory measured, as by default) within
 1.15x the time of the same plan() calls in one process; 2 workers at least 1.8x faster than 1
@@ -10,6 +10,10 @@ preset's plan stage (4 cases x 5 algorithms x 30 runs under each of the two prot
 reported as min and range, with the CPU other processes took meanwhile. The same plan() calls
 dealt out to two bare forked processes show what the machine itself gives for two (a
 virtual machine's two cores may not run as two when both are busy).
+
+With ``--dask`` the same batch also runs on a Dask cluster of two single-threaded worker
+processes on this machine: one started beforehand (what a batch on a running cluster pays), and
+one adaptive from no worker, started with the batch (the scale-up included).
 """
 
 from __future__ import annotations
@@ -153,6 +157,21 @@ def batch(out: Path, scenarios, runs: int, workers: int, settings: Settings) -> 
     return m
 
 
+def dask_batch(out: Path, scenarios, runs: int, settings: Settings, adaptive: bool) -> Meter:
+    """The batch on a local Dask cluster of 2 single-threaded worker processes: up before the clock, or adaptive from 0."""
+    from distributed import LocalCluster
+
+    workers = 0 if adaptive else 2
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with Meter() as m:
+            if adaptive:
+                cluster.adapt(minimum=0, maximum=2, interval="250ms")
+            res = run_batch(scenarios, ALGORITHMS, runs, ("paper",), settings, out,
+                            scheduler=cluster.scheduler_address, write_report=False)
+    assert res.computed == len(res.records) == len(scenarios) * len(ALGORITHMS) * runs
+    return m
+
+
 def _probe(pause: float) -> int:
     time.sleep(pause)
     return os.getpid()
@@ -186,6 +205,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3, help="repeats of each figure, interleaved (3)")
     ap.add_argument("--skip-paper", action="store_true", help="leave out the paper preset's plan stage")
     ap.add_argument("--keep", type=Path, default=None, help="write the paper preset's outputs here")
+    ap.add_argument("--dask", action="store_true", help="also on a local Dask cluster of 2 worker processes")
     args = ap.parse_args()
     print(f"{platform.machine()}, python {platform.python_version()}, {os.cpu_count()} cores "
           f"({default_workers()} usable), load average {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
@@ -193,7 +213,7 @@ def main() -> None:
     settings = Settings()
     tasks = path_grid(scenarios, ALGORITHMS, args.runs, ("paper",), settings)
     n = len(tasks)
-    bare, bare2, one, two, start, fresh, fresh1, fresh2 = (Series() for _ in range(8))
+    bare, bare2, one, two, start, fresh, fresh1, fresh2, dask, dask0 = (Series() for _ in range(10))
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         batch(tmp / "warm", scenarios[:1], 1, 1, settings)  # load (or compile) the kernels once, outside the timings
@@ -206,6 +226,9 @@ def main() -> None:
             fresh.add(fresh_process(tmp / f"fresh{i}", 2, 1, 1))
             fresh1.add(fresh_process(tmp / f"fresh1-{i}", 1, args.runs, settings.iterations))
             fresh2.add(fresh_process(tmp / f"fresh2-{i}", 2, args.runs, settings.iterations))
+            if args.dask:
+                dask.add(dask_batch(tmp / f"dask{i}", scenarios, args.runs, settings, adaptive=False))
+                dask0.add(dask_batch(tmp / f"dask0-{i}", scenarios, args.runs, settings, adaptive=True))
         cpu_bare, cpu_batch = paired_overhead(scenarios, tasks, tmp / "paired.jsonl")
         print(f"{n} plan-stage runs (paper protocol, N = {settings.pop_size}, T = {settings.iterations}, memory "
               f"measured as by default), {args.repeats} repeats; min of each:")
@@ -226,6 +249,10 @@ def main() -> None:
         print(f"  a fresh process: import, kernels, 2 workers, 5 one-iteration runs: {fresh}")
         print(f"  the batch as a fresh process each, 1 vs 2 workers: {fresh1} vs {fresh2}")
         print(f"    speed-up, everything included:   {_ratios(fresh1, fresh2)}")
+        if args.dask:
+            print(f"  on Dask, 2 worker processes up:    {dask}")
+            print(f"    against 2 local workers:         {_ratios(dask, two)}")
+            print(f"  on Dask, adaptive from 0 to 2:     {dask0} (the workers' start-up included)")
         if args.skip_paper:
             return
         from flightcheck.reporting import batch as batch_report

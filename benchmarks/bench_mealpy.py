@@ -36,10 +36,11 @@ alone, about 19-21x, whatever the optimizer does; the runs reach 12.4-14.1x (Dec
 seed by seed so that a slow spell slows all three). 20x would need the objective and the
 optimizer together under 1.5 us an evaluation, less than the objective alone takes.
 
-Two rewrites of the kernel's hot spots that keep every result were measured slower (December
-2026, each against the kernel as it is, on the batches of the run above, compiled alike): the
-threat term with one division for two samples (``r2 / (d_a d_b)``, then two products) took 0.70
-us a path against 0.48, since it no longer runs in vector registers; the clearance walk with
+Two rewrites of the kernel's hot spots were measured slower (December 2026, each against the
+kernel as it is, on the batches of the run above, compiled alike): the threat term with one
+division for two samples (``r2 / (d_a d_b)``, then two products; costs then differ in the last
+bit) took 0.70 us a path against 0.48, since it no longer runs in vector registers; the clearance
+walk (the same violations bit for bit) with
 every piece worked out exactly and without branches, in place of the test against the cell's
 highest corner, took 0.81 us a path against 0.60 (2.47 against 1.98 on jacksboro's SRTM grid).
 

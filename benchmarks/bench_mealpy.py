@@ -40,9 +40,9 @@ Two rewrites of the kernel's hot spots were measured slower (December 2026, each
 kernel as it is, on the batches of the run above, compiled alike): the threat term with one
 division for two samples (``r2 / (d_a d_b)``, then two products; costs then differ in the last
 bit) took 0.70 us a path against 0.48, since it no longer runs in vector registers; the clearance
-walk (the same violations bit for bit) with
-every piece worked out exactly and without branches, in place of the test against the cell's
-highest corner, took 0.81 us a path against 0.60 (2.47 against 1.98 on jacksboro's SRTM grid).
+walk (the same violations bit for bit) with every piece worked out exactly and without branches,
+in place of the test against the cell's highest corner, took 0.81 us a path against 0.60 (2.47
+against 1.98 on jacksboro's SRTM grid).
 
 The threat term is strict IEEE arithmetic, as every kernel is: a segment's ten ratios are worked
 out in one loop with no zero-divisor check (its divisors are bounded away from 0), which LLVM

@@ -27,8 +27,9 @@ from typing import Callable, Sequence
 from flightcheck.batch.runner import install_scenarios, other_code, run_task, warm_up, worker_code
 from planner.errors import InputError
 
-__all__ = ["DASK_BACKLOG", "DASK_CONNECT_TIMEOUT", "DEFAULT_WORKER_WAIT", "START_METHOD_ENV", "check_scheduler", "dask_executor", "default_workers",
-           "die_with_parent", "local_executor", "run_tasks", "start_method", "warm_scenario"]
+__all__ = ["DASK_BACKLOG", "DASK_CONNECT_TIMEOUT", "DEFAULT_WORKER_WAIT", "START_METHOD_ENV", "check_scheduler",
+           "dask_executor", "default_workers", "die_with_parent", "local_executor", "run_tasks", "start_method",
+           "warm_scenario"]
 
 #: Seconds to wait for a Dask scheduler to answer.
 DASK_CONNECT_TIMEOUT = 10.0
@@ -297,9 +298,10 @@ def dask_executor(address: str, scenarios: dict | None = None, algorithms=None, 
     digest, a worker that runs other code is an :class:`InputError` before any run.
 
     Yields ``(executor, threads, backlog, table)``: the executor; the cluster's worker threads
-    when the batch starts; a callable giving the number of tasks to keep submitted (:data:`DASK_BACKLOG`, or twice the cluster's threads when that is more); and
-    a future of ``scenarios`` (None without scenarios), to pass to :func:`run_tasks` so that each
-    worker receives the scenarios once, not with every task.
+    when the batch starts; a callable giving the number of tasks to keep submitted
+    (:data:`DASK_BACKLOG`, or twice the cluster's threads when that is more); and a future of
+    ``scenarios`` (None without scenarios), to pass to :func:`run_tasks` so that each worker
+    receives the scenarios once, not with every task.
     """
     try:
         from distributed import Client

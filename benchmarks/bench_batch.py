@@ -158,7 +158,7 @@ def batch(out: Path, scenarios, runs: int, workers: int, settings: Settings) -> 
 
 
 def dask_batch(out: Path, scenarios, runs: int, settings: Settings, adaptive: bool) -> Meter:
-    """The batch on a local Dask cluster of 2 single-threaded worker processes: up before the clock, or adaptive from 0."""
+    """The batch on a local Dask cluster of 2 single-threaded worker processes, up before the clock or adaptive from 0."""
     from distributed import LocalCluster
 
     workers = 0 if adaptive else 2

@@ -12,8 +12,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
-from flightcheck.batch.executor import (DEFAULT_WORKER_WAIT, check_scheduler, dask_executor, default_workers, local_executor, run_tasks,
-                                       warm_scenario)
+from flightcheck.batch.executor import (DEFAULT_WORKER_WAIT, check_scheduler, dask_executor, default_workers,
+                                       local_executor, run_tasks, warm_scenario)
 from flightcheck.batch.grid import Settings, function_grid, path_grid
 from flightcheck.batch.store import MANIFEST_FILE, RESULTS_FILE, ResultStore, check_manifest
 from flightcheck.seeds import check_seed

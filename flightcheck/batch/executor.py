@@ -24,7 +24,7 @@ import time
 import warnings
 from typing import Callable, Sequence
 
-from flightcheck.batch.runner import install_scenarios, other_code, run_task, warm_up, worker_code
+from flightcheck.batch.runner import install_scenarios, other_code, run_checked, run_task, warm_up, worker_code
 from planner.errors import InputError
 
 __all__ = ["DASK_BACKLOG", "DASK_CONNECT_TIMEOUT", "DEFAULT_WORKER_WAIT", "START_METHOD_ENV", "check_scheduler",
@@ -39,6 +39,10 @@ DEFAULT_WORKER_WAIT = 60.0
 DASK_BACKLOG = 256
 #: Seconds between two counts of a Dask cluster's threads while a batch runs.
 _RECOUNT_SECONDS = 1.0
+#: Seconds a Dask batch waits for a run to end before it asks whether the cluster can still run it.
+_POLL_SECONDS = 2.0
+#: Seconds a worker has to answer which code it runs, when a run failed and the batch asks why.
+_PROBE_SECONDS = 10.0
 #: Environment variable that picks how local workers start (``fork`` or ``spawn``), overriding
 #: :func:`start_method`'s choice.
 START_METHOD_ENV = "FLIGHTCHECK_START_METHOD"
@@ -54,7 +58,7 @@ def default_workers() -> int:
 
 def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callable[[object, list], None], *,
               window: int | Callable[[], int] = 4, todo: dict | None = None, scenarios=None,
-              code: str | None = None) -> None:
+              code: str | None = None, watch=None) -> None:
     """Run ``tasks`` on ``executor`` (None: in this process) and call ``on_records(task, records)`` as each ends.
 
     Parameters
@@ -73,8 +77,11 @@ def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callabl
         table (in this process), a Dask future of it (resolved on the worker, where it is held
         once), or None where each worker has the table installed (a :func:`local_executor`).
     code : str, optional
-        The batch's code digest, which every task checks its process runs (workers that are not
-        this process's children).
+        The batch's code digest, which every task checks its process runs
+        (:func:`~flightcheck.batch.runner.run_checked`: workers that are not this process's children).
+    watch : DaskWatch, optional
+        Asked every :data:`_POLL_SECONDS` without a finished task whether the cluster can still
+        run the batch, and asked to explain a task that failed.
     """
     todo = todo or {}
     if executor is None:
@@ -88,7 +95,11 @@ def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callabl
         task = next(pending, None)
         if task is None:
             return False
-        running[executor.submit(run_task, task, todo.get(task), scenarios, code)] = task
+        if code is None:
+            future = executor.submit(run_task, task, todo.get(task), scenarios)
+        else:
+            future = executor.submit(run_checked, code, task, todo.get(task), scenarios)
+        running[future] = task
         return True
 
     def fill() -> None:
@@ -99,12 +110,18 @@ def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callabl
     fill()
     try:
         while running:
-            done, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
+            done, _ = cf.wait(running, timeout=None if watch is None else _POLL_SECONDS,
+                              return_when=cf.FIRST_COMPLETED)
+            if not done:
+                watch.poll()
+                continue
             for fut in done:
                 task = running.pop(fut)
                 try:
                     records = fut.result()
                 except BaseException as exc:
+                    if watch is not None and not isinstance(exc, (InputError, KeyboardInterrupt)):
+                        watch.explain(exc, code)
                     if _worker_lost(exc):
                         said = str(exc).strip().splitlines()[0] if str(exc).strip() else "no message"
                         raise InputError(f"a worker was lost mid-batch ({type(exc).__name__}: {said}); if it was "
@@ -283,26 +300,24 @@ def _in_this_process(location: str) -> bool:
 
 
 @contextlib.contextmanager
-def dask_executor(address: str, scenarios: dict | None = None, algorithms=None, *,
-                  worker_wait: float = DEFAULT_WORKER_WAIT, log: Callable[[str], object] | None = None,
-                  code: str | None = None):
-    """``Client.get_executor()`` on the Dask scheduler at ``address``, its workers' kernels loaded first.
+def dask_executor(address: str, scenarios: dict | None = None, *, worker_wait: float = DEFAULT_WORKER_WAIT,
+                  log: Callable[[str], object] | None = None):
+    """``Client.get_executor()`` on the Dask scheduler at ``address``, and what a batch needs to run on it.
 
-    The kernels are those of ``algorithms`` (default every registered optimizer), planned on the
-    first of ``scenarios``, on the workers there are now; a worker that joins later loads them
-    with its first task, outside the run's timed part.
+    The scenarios go to the cluster as a task's result, which every run depends on: each worker
+    fetches them once, a worker that restarts fetches them again, and on a cluster with no
+    worker yet the queued task is what makes an adaptive cluster (dask-jobqueue, Kubernetes)
+    start one. Nothing waits for workers here: the batch's backlog is queued at once, and
+    :class:`DaskWatch` ends the batch if no worker comes within ``worker_wait`` seconds. A
+    worker loads its kernels with its first run, outside the run's timed part.
 
-    A cluster without a worker is given the scenarios as a queued task, which is what makes an
-    adaptive cluster (dask-jobqueue, Kubernetes) start one; the batch then waits up to
-    ``worker_wait`` seconds for it, and says so on ``log``. With ``code``, the batch's code
-    digest, a worker that runs other code is an :class:`InputError` before any run.
-
-    Yields ``(executor, threads, backlog, table)``: the executor; the cluster's worker threads
-    when the batch starts; a callable giving the number of tasks to keep submitted
-    (:data:`DASK_BACKLOG`, or twice the cluster's threads when that is more); and a future of
-    ``scenarios`` (None without scenarios), to pass to :func:`run_tasks` so that each worker
-    receives the scenarios once, not with every task.
+    Yields ``(executor, threads, watch, table)``: the executor; the cluster's worker threads
+    when the batch starts; the :class:`DaskWatch` (its :meth:`~DaskWatch.backlog` is the
+    number of tasks to keep submitted); and the future of ``scenarios`` (None without
+    scenarios), to pass to :func:`run_tasks`.
     """
+    import logging
+
     try:
         from distributed import Client
     except ImportError:  # pragma: no cover - dask is a dependency
@@ -312,31 +327,20 @@ def dask_executor(address: str, scenarios: dict | None = None, algorithms=None, 
     except Exception as exc:  # a service that is not Dask answers with anything, even a 3 EiB message length
         raise InputError(f"cannot connect to the Dask scheduler at {address}: {type(exc).__name__}: "
                          f"{str(exc).splitlines()[0] if str(exc) else 'no answer a Dask scheduler gives'}") from None
+    # a lost scheduler is the batch's one-line error (DaskWatch); the client's own account of its
+    # reconnection attempts is a page of traceback
+    quiet = logging.getLogger("distributed.client")
+    level = quiet.level
+    quiet.setLevel(logging.CRITICAL)
     try:
-        if client.nthreads():
-            if code is not None:
-                for worker, theirs in sorted(client.run(worker_code).items()):
-                    if theirs != code:
-                        raise other_code(worker, theirs, code)
-            client.run(warm_up, warm_scenario(scenarios), algorithms)
-            # a list of one, so that the table travels as one piece (scatter splits a dict by key)
-            table = client.scatter([scenarios], broadcast=True)[0] if scenarios else None
-        else:
-            # scatter needs a worker to put the data on; a task does not, and an adaptive cluster
-            # starts workers for queued tasks only
-            queued = client.submit(_as_given, scenarios, pure=False)
-            table = queued if scenarios else None
-            if log is not None:
-                log(f"the Dask scheduler at {address} has no worker yet: waiting up to {worker_wait:g} s for one "
-                    f"(--worker-wait)")
-            try:
-                client.wait_for_workers(1, timeout=worker_wait)
-            except TimeoutError:
-                raise InputError(f"the Dask scheduler at {address} has no workers after {worker_wait:g} s; start "
-                                 f"some with 'dask worker {address}', or wait longer with --worker-wait") from None
-        yield client.get_executor(pure=False), sum(client.nthreads().values()), _backlog(client), table
+        watch = DaskWatch(client, address, worker_wait, log)
+        table = client.submit(_as_given, scenarios, pure=False) if scenarios else None
+        watch.poll()
+        yield client.get_executor(pure=False), watch.threads, watch, table
     finally:
-        client.close()
+        with contextlib.suppress(Exception):  # a scheduler already gone
+            client.close(timeout=DASK_CONNECT_TIMEOUT)
+        quiet.setLevel(level)
 
 
 def _as_given(value):
@@ -344,14 +348,96 @@ def _as_given(value):
     return value
 
 
-def _backlog(client) -> Callable[[], int]:
-    """The tasks a batch keeps submitted to ``client``'s cluster, its threads counted at most once a second."""
-    counted = [-math.inf, 0]
+class DaskWatch:
+    """What a batch on a Dask cluster checks while it runs, and how it explains a failed run.
 
-    def backlog() -> int:
+    Parameters
+    ----------
+    client : distributed.Client
+    address : str
+        The scheduler's address, for the messages.
+    worker_wait : float
+        Seconds the cluster may have no worker before the batch ends (at the start, as an
+        adaptive cluster starts its first, or later, when every worker is gone).
+    log : callable, optional
+        Receives a line when the batch starts waiting for a worker, and a note on workers with
+        more than one thread.
+    """
+
+    def __init__(self, client, address: str, worker_wait: float, log=None):
+        self.client = client
+        self.address = address
+        self.worker_wait = worker_wait
+        self.log = log
+        self.threads = 0
+        self._counted = -math.inf
+        self._no_worker_since: float | None = None
+        self._threaded_said = False
+
+    def _lost_scheduler(self, exc: BaseException | None = None) -> InputError:
+        why = f" ({type(exc).__name__})" if exc is not None else ""
+        return InputError(f"lost the Dask scheduler at {self.address}{why}; the runs done so far are kept and the same "
+                          f"command with --resume goes on from them")
+
+    def _nthreads(self) -> dict:
+        if self.client.status != "running":
+            raise self._lost_scheduler()
+        try:
+            return self.client.nthreads()
+        except Exception as exc:  # OSError, CommClosedError, TimeoutError: the scheduler went away
+            raise self._lost_scheduler(exc) from None
+
+    def poll(self) -> None:
+        """Count the cluster's threads; an :class:`InputError` after ``worker_wait`` s without a worker."""
         now = time.monotonic()
-        if now - counted[0] >= _RECOUNT_SECONDS:
-            counted[:] = [now, sum(client.nthreads().values())]
-        return max(DASK_BACKLOG, 2 * counted[1])
+        nthreads = self._nthreads()
+        self.threads, self._counted = sum(nthreads.values()), now
+        if not nthreads:
+            if self._no_worker_since is None:
+                self._no_worker_since = now
+                if self.log is not None:
+                    self.log(f"the Dask scheduler at {self.address} has no worker now: the runs wait for one, up to "
+                             f"{self.worker_wait:g} s (--worker-wait)")
+            elif now - self._no_worker_since > self.worker_wait:
+                raise InputError(f"the Dask scheduler at {self.address} has had no worker for {self.worker_wait:g} s; "
+                                 f"start some with 'dask worker {self.address}', or wait longer with --worker-wait "
+                                 f"(runs done so far are kept: --resume goes on from them)")
+            return
+        self._no_worker_since = None
+        threaded = sorted(a for a, n in nthreads.items() if n > 1)
+        if threaded and not self._threaded_said and self.log is not None:
+            self._threaded_said = True
+            self.log(f"note: {len(threaded)} worker(s) run more than one thread (first {threaded[0]}); a run holds "
+                     f"Python's lock, so the threads of a worker take turns and each run's recorded time counts the "
+                     f"wait: start workers with --nthreads 1 (dask-jobqueue: processes equal to cores)")
 
-    return backlog
+    def backlog(self) -> int:
+        """Tasks to keep submitted: :data:`DASK_BACKLOG`, or twice the threads when more (counted at most once a second)."""
+        if time.monotonic() - self._counted >= _RECOUNT_SECONDS:
+            self.poll()
+        return max(DASK_BACKLOG, 2 * self.threads)
+
+    def explain(self, exc: BaseException, code: str | None) -> None:
+        """An :class:`InputError` when a run's failure ``exc`` came from the cluster, not the run.
+
+        That is, the scheduler is lost, or with ``code`` (the batch's code digest) a worker runs
+        other code: an older flightcheck, or none, fails before the run's own check. Otherwise
+        returns, and the failure is the run's.
+        """
+        self._nthreads()
+        if code is None:
+            return
+        futures = {a: self.client.submit(worker_code, workers=[a], allow_other_workers=False, pure=False)
+                   for a in self.client.nthreads()}
+        deadline = time.monotonic() + _PROBE_SECONDS
+        for address, future in sorted(futures.items()):
+            try:
+                theirs = future.result(timeout=max(0.0, deadline - time.monotonic()))
+            except TimeoutError:  # busy or hung: no answer is no evidence
+                continue
+            except Exception as failure:
+                raise other_code(address, None, code, failure) from exc
+            if theirs != code:
+                raise other_code(address, theirs, code) from exc
+        for future in futures.values():
+            future.cancel()

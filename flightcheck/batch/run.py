@@ -57,14 +57,15 @@ def _execute(tasks, on_records, todo, *, workers, scheduler, worker_wait, scenar
     """Run ``tasks`` in this process, on local processes, or on the Dask cluster at ``scheduler``.
 
     ``scenarios`` is ``{name: Scenario}`` (path batches; the first warms the kernels up) or None;
-    the kernels of ``algorithms`` are loaded before any run.
+    here and on local workers the kernels of ``algorithms`` are loaded before any run (a Dask
+    worker loads them with its first run, outside the run's timed part).
     """
     if scheduler is not None:
-        code = code_digest()  # a worker is its own install: it must run this code
-        with dask_executor(scheduler, scenarios, algorithms, worker_wait=worker_wait, log=log, code=code) as (
-                executor, threads, backlog, table):
+        with dask_executor(scheduler, scenarios, worker_wait=worker_wait, log=log) as (executor, threads, watch, table):
             _say(log, tasks, skipped, store, f"the Dask cluster at {scheduler} ({threads} threads now)")
-            run_tasks(executor, tasks, on_records, window=backlog, todo=todo, scenarios=table, code=code)
+            # a worker is its own install: each run checks it runs this code
+            run_tasks(executor, tasks, on_records, window=watch.backlog, todo=todo, scenarios=table,
+                      code=code_digest(), watch=watch)
         return
     workers = default_workers() if workers is None else int(workers)
     _say(log, tasks, skipped, store, f"{workers} local process(es)")
@@ -169,8 +170,16 @@ def _run(tasks, kind: str, out: Path, manifest: dict, *, workers, scheduler, wor
                      scenarios=scenarios, algorithms=algorithms, log=log, skipped=skipped, store=store)
         else:
             _say(log, todo_tasks, skipped, store, "no worker: nothing to run")
-    finally:
+    except BaseException:
         store.close()
+        if done:
+            # the runs of a session cut short are recorded: batch.json names the code that made them,
+            # as best it can without hiding why the session ended
+            with contextlib.suppress(Exception):
+                manifest["sessions"].append(provenance(workers, scheduler, time.perf_counter() - t0, done))
+                atomic_write_json(out / MANIFEST_FILE, manifest)
+        raise
+    store.close()
     wall = time.perf_counter() - t0
     # for the report, not for --resume: what ran this session and where (times depend on it)
     manifest["provenance"] = provenance(workers, scheduler, wall, len(todo_tasks))
@@ -196,20 +205,24 @@ def _earlier_sessions(out: Path) -> list:
     return [e for e in sessions if isinstance(e, dict)] if isinstance(sessions, list) else []
 
 
-def code_digest() -> str:
+def code_digest(root: Path | None = None) -> str:
     """The first 12 hex digits of a SHA-256 over the project's code and aircraft files (planner, flightcheck, aircraft).
 
     What a batch's records were computed with: two sessions of one batch with different digests ran
-    different code.
+    different code. ``root`` is the folder holding the three packages, default this install's.
+    Only regular files count, outside hidden folders and not hidden themselves: an editor's lock
+    (``.#run.py``, a link to nowhere) or a tool's cache is not code.
     """
     import hashlib
 
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[2] if root is None else Path(root)
     h = hashlib.sha256()
     for package in ("planner", "flightcheck", "aircraft"):
         for f in sorted((root / package).rglob("*")):
-            if f.suffix in (".py", ".xml", ".toml") and "__pycache__" not in f.parts:
-                h.update(str(f.relative_to(root)).encode())
+            where = f.relative_to(root)
+            if (f.suffix in (".py", ".xml", ".toml") and "__pycache__" not in where.parts
+                    and not any(part.startswith(".") for part in where.parts) and f.is_file()):
+                h.update(str(where).encode())
                 h.update(f.read_bytes())
     return h.hexdigest()[:12]
 

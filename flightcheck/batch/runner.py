@@ -13,7 +13,7 @@ from flightcheck.batch.records import FunctionRecord, RunRecord
 from flightcheck.seeds import run_seed, seed_doc, wind_seeds
 
 __all__ = ["HISTORY_POINTS", "can_measure_memory", "check_code", "install_scenarios", "other_code", "peak_rss",
-           "run_task", "subsample", "traced_peak", "warm_up", "worker_code"]
+           "run_checked", "run_task", "subsample", "traced_peak", "warm_up", "worker_code"]
 
 #: Points of each run's convergence history kept in the store.
 HISTORY_POINTS = 50
@@ -44,16 +44,19 @@ def worker_code() -> str:
     return _WORKER_CODE[0]
 
 
-def other_code(worker: str, code: str, expected: str):
-    """The :class:`InputError` for a Dask ``worker`` whose code digest ``code`` is not the batch's ``expected``.
+def other_code(worker: str, code: str | None, expected: str, failure: BaseException | None = None):
+    """The :class:`InputError` for a Dask ``worker`` that runs code digest ``code``, not the batch's ``expected``.
 
-    A Dask worker is started from its own install: one left at another version would compute
-    the runs with other code than the batch's ``batch.json`` names.
+    ``code`` None with the ``failure`` of a worker that cannot run the batch's code at all (an
+    older flightcheck, or none). A Dask worker is started from its own install: one left at
+    another version would compute the runs with other code than the batch's ``batch.json`` names.
     """
     from planner.errors import InputError
 
-    return InputError(f"the Dask worker {worker} runs other flightcheck code ({code}) than this batch ({expected}); "
-                      f"install the same flightcheck on every worker")
+    what = (f"runs other flightcheck code ({code}) than this batch ({expected})" if failure is None else
+            f"cannot run this batch's code ({expected}): {type(failure).__name__}: {failure}")
+    return InputError(f"the Dask worker {worker} {what}; install the same flightcheck on every worker, and restart "
+                      f"workers started before it changed")
 
 
 def check_code(expected: str) -> None:
@@ -64,7 +67,17 @@ def check_code(expected: str) -> None:
         raise other_code(f"on {socket.gethostname()}", worker_code(), expected)
 
 
-def run_task(task, only: frozenset | None = None, scenarios: dict | None = None, code: str | None = None) -> list:
+def run_checked(code: str, task, only: frozenset | None = None, scenarios: dict | None = None) -> list:
+    """:func:`run_task` in a process that must run the code whose digest is ``code`` (:func:`check_code`).
+
+    What a Dask worker runs: a worker on an older flightcheck cannot load this function at all,
+    and the batch then asks it which code it runs.
+    """
+    check_code(code)
+    return run_task(task, only, scenarios)
+
+
+def run_task(task, only: frozenset | None = None, scenarios: dict | None = None) -> list:
     """The records of ``task`` (only those whose keys are in ``only``, when given).
 
     Parameters
@@ -74,11 +87,7 @@ def run_task(task, only: frozenset | None = None, scenarios: dict | None = None,
     scenarios : dict, optional
         ``{name: Scenario}`` holding the task's scenario; default the table of
         :func:`install_scenarios`.
-    code : str, optional
-        The batch's code digest, which this process must run (:func:`check_code`).
     """
-    if code is not None:
-        check_code(code)
     if isinstance(task, FunctionTask):
         return [_function_record(task)]
     table = _SCENARIOS if scenarios is None else scenarios

@@ -222,7 +222,7 @@ def test_a_scheduler_that_gets_no_worker_is_an_input_error(tmp_path, kind):
     from distributed import LocalCluster
 
     with LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster:
-        with pytest.raises(InputError, match=r"has no workers after 0.5 s; start some with 'dask worker .*', or wait "
+        with pytest.raises(InputError, match=r"has had no worker for 0.5 s; start some with 'dask worker .*', or wait "
                                              r"longer with --worker-wait"):
             if kind == "paths":
                 run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), tmp_path / "out",
@@ -243,7 +243,7 @@ def test_an_adaptive_cluster_from_no_worker_runs_the_batch(reference, tmp_path):
         cluster.adapt(minimum=0, maximum=2, interval="100ms")
         res = small_batch(tmp_path, scheduler=cluster.scheduler_address, worker_wait=30, log=said.append)
     assert by_key(res.records) == by_key(reference.records)
-    assert any("has no worker yet: waiting up to 30 s for one" in line for line in said), said
+    assert any("has no worker now: the runs wait for one, up to 30 s" in line for line in said), said
 
 
 @pytest.mark.dask
@@ -258,6 +258,92 @@ def test_a_dask_worker_on_other_code_is_an_input_error(tmp_path, monkeypatch):
             run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), tmp_path / "out",
                       write_report=False, scheduler=cluster.scheduler_address)
     assert not (tmp_path / "out" / "results.jsonl").exists()
+
+
+@pytest.mark.dask
+def test_a_dask_worker_that_cannot_run_the_batch_is_an_input_error(tmp_path, monkeypatch):
+    from distributed import LocalCluster
+
+    def older(*args, **kwargs):  # what a worker on an older flightcheck, without these functions, raises
+        raise AttributeError("Can't get attribute 'run_checked' on <module 'flightcheck.batch.runner'>")
+
+    monkeypatch.setattr(batch.executor, "run_checked", older)
+    monkeypatch.setattr(batch.executor, "worker_code", older)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with pytest.raises(InputError, match=r"the Dask worker .* cannot run this batch's code \([0-9a-f]{12}\): "
+                                             r"AttributeError: Can't get attribute 'run_checked'.*; install the same "
+                                             r"flightcheck on every worker, and restart workers"):
+            run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), tmp_path / "out",
+                      write_report=False, scheduler=cluster.scheduler_address)
+
+
+@pytest.mark.dask
+def test_a_failure_of_the_run_itself_on_dask_stays_an_internal_error(tmp_path, monkeypatch):
+    from distributed import LocalCluster
+
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr(batch.runner, "run_task", broken)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with pytest.raises(ZeroDivisionError, match="a bug"):
+            run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), tmp_path / "out",
+                      write_report=False, scheduler=cluster.scheduler_address)
+
+
+@pytest.mark.dask
+def test_a_cluster_whose_workers_all_go_ends_the_batch_and_records_the_session(tmp_path):
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        def lose_every_worker(done, total):
+            if done == 1:
+                cluster.scale(0)
+
+        with pytest.raises(InputError, match=r"has had no worker for 0.5 s.*runs done so far are kept"):
+            run_batch(["paper-case1"], ["pso"], 40, ("paper",), Settings(iterations=2), tmp_path / "out",
+                      write_report=False, scheduler=cluster.scheduler_address, worker_wait=0.5,
+                      progress=lose_every_worker)
+    recorded = len((tmp_path / "out" / "results.jsonl").read_text().splitlines())
+    sessions = json.loads((tmp_path / "out" / "batch.json").read_text())["sessions"]
+    assert 1 <= recorded < 40 and [e["computed"] for e in sessions] == [recorded]
+
+
+@pytest.mark.dask
+def test_workers_of_several_threads_get_a_note(tmp_path):
+    from distributed import LocalCluster
+
+    said = []
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cluster:
+        run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), tmp_path / "out",
+                  write_report=False, scheduler=cluster.scheduler_address, log=said.append)
+    assert any("1 worker(s) run more than one thread" in line and "--nthreads 1" in line for line in said), said
+
+
+def test_a_session_cut_short_is_in_batch_json(tmp_path):
+    def interrupt(done, total):
+        if done == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_batch(["paper-case1"], ["pso"], 4, ("paper",), Settings(iterations=2), tmp_path / "out",
+                  write_report=False, workers=1, progress=interrupt)
+    sessions = json.loads((tmp_path / "out" / "batch.json").read_text())["sessions"]
+    assert [e["computed"] for e in sessions] == [2] and sessions[0]["code"] == batch.run.code_digest()
+
+
+def test_the_code_digest_counts_code_only(tmp_path):
+    for package, name in (("planner", "a.py"), ("flightcheck", "b.py"), ("aircraft", "c.xml")):
+        (tmp_path / package).mkdir()
+        (tmp_path / package / name).write_text(f"# {name}\n")
+    before = batch.run.code_digest(tmp_path)
+    (tmp_path / "flightcheck" / ".#b.py").symlink_to("root@host.123:1")  # an editor's lock: a link to nowhere
+    (tmp_path / "planner" / ".cache").mkdir()
+    (tmp_path / "planner" / ".cache" / "x.py").write_text("cached\n")
+    (tmp_path / "planner" / "a.py~").write_text("a backup\n")
+    assert batch.run.code_digest(tmp_path) == before
+    (tmp_path / "planner" / "a.py").write_text("# edited\n")
+    assert batch.run.code_digest(tmp_path) != before
 
 
 @pytest.mark.dask

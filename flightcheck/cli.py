@@ -320,8 +320,9 @@ def _executor_options(parser) -> None:
                        help="run on the Dask cluster whose scheduler is at ADDRESS (tcp://HOST:PORT)")
     parser.add_argument("--worker-wait", type=_number("--worker-wait", cast=float, hi=MAX_WORKER_WAIT, unit="s"),
                         default=None, metavar="SECONDS",
-                        help="with --scheduler: how long to wait for a first worker when the cluster has none, "
-                             "as an adaptive one starts them for the queued runs (default 60)")
+                        help="with --scheduler: how long the cluster may have no worker (at the start, as an "
+                             "adaptive one starts them for the queued runs, or later) before the batch ends "
+                             "(default 60)")
     parser.add_argument("--resume", action="store_true",
                         help="continue the batch in --output-dir: keep the recorded runs, run the missing ones")
 

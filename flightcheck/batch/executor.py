@@ -33,7 +33,7 @@ __all__ = ["DASK_BACKLOG", "DASK_CONNECT_TIMEOUT", "DEFAULT_WORKER_WAIT", "START
 
 #: Seconds to wait for a Dask scheduler to answer.
 DASK_CONNECT_TIMEOUT = 10.0
-#: Seconds a batch waits for the first worker of a Dask cluster that has none (``--worker-wait``).
+#: Seconds a Dask cluster may have no worker before the batch ends (``--worker-wait``).
 DEFAULT_WORKER_WAIT = 60.0
 #: Tasks a Dask batch keeps queued at least: what an adaptive cluster sizes itself on.
 DASK_BACKLOG = 256

@@ -310,8 +310,8 @@ def run_batch(
     scheduler : str, optional
         Address of a running Dask scheduler (``tcp://HOST:PORT``); replaces local workers.
     worker_wait : float
-        Seconds to wait for a worker when the scheduler has none (an adaptive cluster starts
-        them for the batch's queued tasks); then an :class:`InputError`.
+        Seconds the Dask cluster may have no worker (at the start, as an adaptive cluster starts
+        them for the batch's queued runs, or later) before an :class:`InputError` ends the batch.
     resume : bool
         Continue the batch in ``output_dir``: recorded runs are kept, missing ones run.
         Without it an ``output_dir`` that already holds results is an error.

@@ -18,13 +18,14 @@ import concurrent.futures as cf
 import contextlib
 import math
 import os
+import pickle
 import sys
 import threading
 import time
 import warnings
 from typing import Callable, Sequence
 
-from flightcheck.batch.runner import install_scenarios, other_code, run_checked, run_task, warm_up, worker_code
+from flightcheck.batch.runner import install_scenarios, other_code, run_task, warm_up
 from planner.errors import InputError
 
 __all__ = ["DASK_BACKLOG", "DASK_CONNECT_TIMEOUT", "DEFAULT_WORKER_WAIT", "START_METHOD_ENV", "check_scheduler",
@@ -41,8 +42,6 @@ DASK_BACKLOG = 256
 _RECOUNT_SECONDS = 1.0
 #: Seconds a Dask batch waits for a run to end before it asks whether the cluster can still run it.
 _POLL_SECONDS = 2.0
-#: Seconds a worker has to answer which code it runs, when a run failed and the batch asks why.
-_PROBE_SECONDS = 10.0
 #: Environment variable that picks how local workers start (``fork`` or ``spawn``), overriding
 #: :func:`start_method`'s choice.
 START_METHOD_ENV = "FLIGHTCHECK_START_METHOD"
@@ -77,11 +76,12 @@ def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callabl
         table (in this process), a Dask future of it (resolved on the worker, where it is held
         once), or None where each worker has the table installed (a :func:`local_executor`).
     code : str, optional
-        The batch's code digest, which every task checks its process runs
-        (:func:`~flightcheck.batch.runner.run_checked`: workers that are not this process's children).
+        The batch's code digest, which every task checks its process runs first (Dask workers,
+        which are not this process's children: see :func:`_run_on_worker`); the tasks' ``scenarios``
+        are then the pickled table.
     watch : DaskWatch, optional
         Asked every :data:`_POLL_SECONDS` without a finished task whether the cluster can still
-        run the batch, and asked to explain a task that failed.
+        run the batch, and whether the scheduler is still there when a task failed.
     """
     todo = todo or {}
     if executor is None:
@@ -98,7 +98,7 @@ def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callabl
         if code is None:
             future = executor.submit(run_task, task, todo.get(task), scenarios)
         else:
-            future = executor.submit(run_checked, code, task, todo.get(task), scenarios)
+            future = executor.submit(_run_on_worker, code, pickle.dumps((task, todo.get(task))), scenarios)
         running[future] = task
         return True
 
@@ -121,7 +121,7 @@ def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callabl
                     records = fut.result()
                 except BaseException as exc:
                     if watch is not None and not isinstance(exc, (InputError, KeyboardInterrupt)):
-                        watch.explain(exc, code)
+                        watch.require_scheduler()
                     if _worker_lost(exc):
                         said = str(exc).strip().splitlines()[0] if str(exc).strip() else "no message"
                         raise InputError(f"a worker was lost mid-batch ({type(exc).__name__}: {said}); if it was "
@@ -129,6 +129,8 @@ def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callabl
                                          f"and the same command with --resume goes on from them (a worker that "
                                          f"failed to start says why above)") from exc
                     raise
+                if isinstance(records, tuple) and records[:1] == (OTHER_CODE,):
+                    raise other_code(*records[1:3], code, records[3])
                 on_records(task, records)
             fill()
     except BaseException:
@@ -334,7 +336,12 @@ def dask_executor(address: str, scenarios: dict | None = None, *, worker_wait: f
     quiet.setLevel(logging.CRITICAL)
     try:
         watch = DaskWatch(client, address, worker_wait, log)
-        table = client.submit(_as_given, scenarios, pure=False) if scenarios else None
+        table = None
+        if scenarios:
+            with warnings.catch_warnings():
+                # a real site's DEM is megabytes, sent once: what Dask's warning on a large graph is about
+                warnings.filterwarnings("ignore", "Sending large graph", UserWarning)
+                table = client.submit(_as_given, pickle.dumps(scenarios), pure=False)
         watch.poll()
         yield client.get_executor(pure=False), watch.threads, watch, table
     finally:
@@ -343,13 +350,55 @@ def dask_executor(address: str, scenarios: dict | None = None, *, worker_wait: f
         quiet.setLevel(level)
 
 
+#: What :func:`_run_on_worker` returns first in place of records, on a worker that runs other code.
+OTHER_CODE = "flightcheck: other code"
+
+
+def _portable(fn):
+    """``fn``, sent to Dask workers with its code rather than by name.
+
+    A worker on an older flightcheck, or on none, cannot find a function by name and shuts down
+    on the task; one sent with its code runs, and can say what it found. Such a function names
+    nothing of flightcheck's outside its body, and its arguments are plain data (``str`` and
+    ``bytes``), so a worker unpacks the rest only once it knows it runs the batch's code.
+    """
+    # pickle cannot find this name, so distributed falls back to cloudpickle, which sends the code
+    fn.__qualname__ = f"portable.{fn.__name__}"
+    return fn
+
+
+@_portable
 def _as_given(value):
     """``value`` itself: as a Dask task, data that waits at the scheduler for a worker to hold it."""
     return value
 
 
+@_portable
+def _run_on_worker(code, task_blob, table_blob):
+    """One run on a Dask worker: its records, or ``(OTHER_CODE, worker, its code, failure)`` on other code.
+
+    ``task_blob`` is the pickled ``(task, only)`` and ``table_blob`` the pickled scenario table
+    (or None): :func:`~flightcheck.batch.runner.run_task`'s arguments, unpacked only here.
+    """
+    import pickle as unpickler
+
+    theirs = failure = None
+    try:
+        from flightcheck.batch import runner
+
+        theirs = runner.worker_code()
+    except Exception as exc:  # no flightcheck, or one from before worker_code
+        failure = f"{type(exc).__name__}: {exc}"
+    if theirs != code:
+        from distributed import get_worker
+
+        return (OTHER_CODE, get_worker().address, theirs, failure)
+    task, only = unpickler.loads(task_blob)
+    return runner.run_task(task, only, runner.table_from(table_blob))
+
+
 class DaskWatch:
-    """What a batch on a Dask cluster checks while it runs, and how it explains a failed run.
+    """What a batch on a Dask cluster checks while it runs: that it has a worker, and a scheduler.
 
     Parameters
     ----------
@@ -383,7 +432,7 @@ class DaskWatch:
         if self.client.status != "running":
             raise self._lost_scheduler()
         try:
-            return self.client.nthreads()
+            return self.client.nthreads(callback_timeout=DASK_CONNECT_TIMEOUT)
         except Exception as exc:  # OSError, CommClosedError, TimeoutError: the scheduler went away
             raise self._lost_scheduler(exc) from None
 
@@ -417,27 +466,9 @@ class DaskWatch:
             self.poll()
         return max(DASK_BACKLOG, 2 * self.threads)
 
-    def explain(self, exc: BaseException, code: str | None) -> None:
-        """An :class:`InputError` when a run's failure ``exc`` came from the cluster, not the run.
+    def require_scheduler(self) -> None:
+        """An :class:`InputError` when the scheduler is lost: asked when a run failed, before the run is blamed.
 
-        That is, the scheduler is lost, or with ``code`` (the batch's code digest) a worker runs
-        other code: an older flightcheck, or none, fails before the run's own check. Otherwise
-        returns, and the failure is the run's.
+        (A worker on other code does not fail its runs: :func:`_run_on_worker` says so instead.)
         """
         self._nthreads()
-        if code is None:
-            return
-        futures = {a: self.client.submit(worker_code, workers=[a], allow_other_workers=False, pure=False)
-                   for a in self.client.nthreads()}
-        deadline = time.monotonic() + _PROBE_SECONDS
-        for address, future in sorted(futures.items()):
-            try:
-                theirs = future.result(timeout=max(0.0, deadline - time.monotonic()))
-            except TimeoutError:  # busy or hung: no answer is no evidence
-                continue
-            except Exception as failure:
-                raise other_code(address, None, code, failure) from exc
-            if theirs != code:
-                raise other_code(address, theirs, code) from exc
-        for future in futures.values():
-            future.cancel()

@@ -12,8 +12,8 @@ from flightcheck.batch.grid import FunctionTask, PathTask
 from flightcheck.batch.records import FunctionRecord, RunRecord
 from flightcheck.seeds import run_seed, seed_doc, wind_seeds
 
-__all__ = ["HISTORY_POINTS", "can_measure_memory", "check_code", "install_scenarios", "other_code", "peak_rss",
-           "run_checked", "run_task", "subsample", "traced_peak", "warm_up", "worker_code"]
+__all__ = ["HISTORY_POINTS", "can_measure_memory", "install_scenarios", "other_code", "peak_rss", "run_task",
+           "subsample", "table_from", "traced_peak", "warm_up", "worker_code"]
 
 #: Points of each run's convergence history kept in the store.
 HISTORY_POINTS = 50
@@ -44,37 +44,39 @@ def worker_code() -> str:
     return _WORKER_CODE[0]
 
 
-def other_code(worker: str, code: str | None, expected: str, failure: BaseException | None = None):
+def other_code(worker: str, code: str | None, expected: str, failure: str | None = None):
     """The :class:`InputError` for a Dask ``worker`` that runs code digest ``code``, not the batch's ``expected``.
 
-    ``code`` None with the ``failure`` of a worker that cannot run the batch's code at all (an
-    older flightcheck, or none). A Dask worker is started from its own install: one left at
-    another version would compute the runs with other code than the batch's ``batch.json`` names.
+    ``code`` None with the ``failure`` (``"AttributeError: …"``) of a worker that cannot say
+    which code it runs: an older flightcheck, or none. A Dask worker is started from its own
+    install: one left at another version would compute the runs with other code than the
+    batch's ``batch.json`` names.
     """
     from planner.errors import InputError
 
     what = (f"runs other flightcheck code ({code}) than this batch ({expected})" if failure is None else
-            f"cannot run this batch's code ({expected}): {type(failure).__name__}: {failure}")
+            f"cannot run this batch's code ({expected}): {failure}")
     return InputError(f"the Dask worker {worker} {what}; install the same flightcheck on every worker, and restart "
                       f"workers started before it changed")
 
 
-def check_code(expected: str) -> None:
-    """:func:`other_code`'s error unless this process runs the code whose digest is ``expected``."""
-    if worker_code() != expected:
-        import socket
-
-        raise other_code(f"on {socket.gethostname()}", worker_code(), expected)
+#: The scenario table a Dask worker unpacked last, and the bytes it came from (:func:`table_from`).
+_TABLE: list = [None, None]
 
 
-def run_checked(code: str, task, only: frozenset | None = None, scenarios: dict | None = None) -> list:
-    """:func:`run_task` in a process that must run the code whose digest is ``code`` (:func:`check_code`).
+def table_from(blob: bytes | None) -> dict | None:
+    """The ``{name: Scenario}`` table pickled in ``blob``, unpacked once per worker.
 
-    What a Dask worker runs: a worker on an older flightcheck cannot load this function at all,
-    and the batch then asks it which code it runs.
+    The worker hands every run the same bytes object (the result of the task that holds them),
+    so the table is unpacked again only for another batch's.
     """
-    check_code(code)
-    return run_task(task, only, scenarios)
+    if blob is None:
+        return None
+    if _TABLE[0] is not blob:
+        import pickle
+
+        _TABLE[:] = [blob, pickle.loads(blob)]
+    return _TABLE[1]
 
 
 def run_task(task, only: frozenset | None = None, scenarios: dict | None = None) -> list:

@@ -261,20 +261,29 @@ def test_a_dask_worker_on_other_code_is_an_input_error(tmp_path, monkeypatch):
 
 
 @pytest.mark.dask
-def test_a_dask_worker_that_cannot_run_the_batch_is_an_input_error(tmp_path, monkeypatch):
+def test_a_dask_worker_on_an_older_flightcheck_is_refused_not_killed(tmp_path):
     from distributed import LocalCluster
 
-    def older(*args, **kwargs):  # what a worker on an older flightcheck, without these functions, raises
-        raise AttributeError("Can't get attribute 'run_checked' on <module 'flightcheck.batch.runner'>")
-
-    monkeypatch.setattr(batch.executor, "run_checked", older)
-    monkeypatch.setattr(batch.executor, "worker_code", older)
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
-        with pytest.raises(InputError, match=r"the Dask worker .* cannot run this batch's code \([0-9a-f]{12}\): "
-                                             r"AttributeError: Can't get attribute 'run_checked'.*; install the same "
-                                             r"flightcheck on every worker, and restart workers"):
-            run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), tmp_path / "out",
-                      write_report=False, scheduler=cluster.scheduler_address)
+    # a worker process whose flightcheck has no worker_code, as every release before it
+    older = tmp_path / "older"
+    (older / "flightcheck" / "batch").mkdir(parents=True)
+    for name in ("flightcheck/__init__.py", "flightcheck/batch/__init__.py", "flightcheck/batch/runner.py"):
+        (older / name).write_text("")
+    with LocalCluster(n_workers=0, processes=True, dashboard_address=None) as cluster:
+        worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", cluster.scheduler_address,
+                                   "--nthreads", "1", "--no-nanny", "--no-dashboard"],
+                                  env={**os.environ, "PYTHONPATH": str(older)}, cwd=tmp_path,  # not this checkout
+                                  stderr=subprocess.DEVNULL)
+        try:
+            with pytest.raises(InputError, match=r"the Dask worker tcp://.* cannot run this batch's code "
+                                                 r"\([0-9a-f]{12}\): AttributeError: .*worker_code.*; install the "
+                                                 r"same flightcheck on every worker, and restart workers"):
+                run_batch(["paper-case1"], ["pso"], 1, ("paper",), Settings(iterations=2), tmp_path / "out",
+                          write_report=False, scheduler=cluster.scheduler_address, worker_wait=30)
+            assert worker.poll() is None  # refused, not shut down
+        finally:
+            worker.terminate()
+            worker.wait(30)
 
 
 @pytest.mark.dask

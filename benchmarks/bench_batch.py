@@ -12,8 +12,9 @@ dealt out to two bare forked processes show what the machine itself gives for tw
 virtual machine's two cores may not run as two when both are busy).
 
 With ``--dask`` the same batch also runs on a Dask cluster of two single-threaded worker
-processes on this machine: one started beforehand (what a batch on a running cluster pays), and
-one adaptive from no worker, started with the batch (the scale-up included).
+processes on this machine: one started and warmed beforehand by a small batch (what a batch on a
+cluster in use pays), and one adaptive from no worker, started with the batch (the scale-up and
+the workers' imports included).
 """
 
 from __future__ import annotations
@@ -163,6 +164,9 @@ def dask_batch(out: Path, scenarios, runs: int, settings: Settings, adaptive: bo
 
     workers = 0 if adaptive else 2
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        if not adaptive:  # workers that have imported flightcheck and loaded its kernels, as on a cluster in use
+            run_batch(scenarios, ALGORITHMS[:2], 1, ("paper",), settings, out.with_name(out.name + "-warm"),
+                      scheduler=cluster.scheduler_address, write_report=False)
         with Meter() as m:
             if adaptive:
                 cluster.adapt(minimum=0, maximum=2, interval="250ms")
@@ -250,7 +254,7 @@ def main() -> None:
         print(f"  the batch as a fresh process each, 1 vs 2 workers: {fresh1} vs {fresh2}")
         print(f"    speed-up, everything included:   {_ratios(fresh1, fresh2)}")
         if args.dask:
-            print(f"  on Dask, 2 worker processes up:    {dask}")
+            print(f"  on Dask, 2 warm worker processes:  {dask}")
             print(f"    against 2 local workers:         {_ratios(dask, two)}")
             print(f"  on Dask, adaptive from 0 to 2:     {dask0} (the workers' start-up included)")
         if args.skip_paper:

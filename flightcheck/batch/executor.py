@@ -25,7 +25,7 @@ import time
 import warnings
 from typing import Callable, Sequence
 
-from flightcheck.batch.runner import install_scenarios, other_code, run_task, warm_up
+from flightcheck.batch.runner import install_scenarios, run_task, warm_up
 from planner.errors import InputError
 
 __all__ = ["DASK_BACKLOG", "DASK_CONNECT_TIMEOUT", "DEFAULT_WORKER_WAIT", "START_METHOD_ENV", "check_scheduler",
@@ -130,13 +130,27 @@ def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callabl
                                          f"failed to start says why above)") from exc
                     raise
                 if isinstance(records, tuple) and records[:1] == (OTHER_CODE,):
-                    raise other_code(*records[1:3], code, records[3])
+                    raise _other_code(*records[1:3], code, records[3])
                 on_records(task, records)
             fill()
     except BaseException:
         for fut in running:
             fut.cancel()
         raise
+
+
+def _other_code(worker: str, code: str | None, expected: str, failure: str | None = None):
+    """The :class:`InputError` for a Dask ``worker`` that runs code digest ``code``, not the batch's ``expected``.
+
+    ``code`` None with the ``failure`` (``"AttributeError: …"``) of a worker that cannot say
+    which code it runs: an older flightcheck, or none. A Dask worker is started from its own
+    install: one left at another version would compute the runs with other code than the
+    batch's ``batch.json`` names.
+    """
+    what = (f"runs other flightcheck code ({code}) than this batch ({expected})" if failure is None else
+            f"cannot run this batch's code ({expected}): {failure}")
+    return InputError(f"the Dask worker {worker} {what}; install the same flightcheck on every worker, and restart "
+                      f"workers started before it changed")
 
 
 def _worker_lost(exc: BaseException) -> bool:
@@ -313,10 +327,10 @@ def dask_executor(address: str, scenarios: dict | None = None, *, worker_wait: f
     :class:`DaskWatch` ends the batch if no worker comes within ``worker_wait`` seconds. A
     worker loads its kernels with its first run, outside the run's timed part.
 
-    Yields ``(executor, threads, watch, table)``: the executor; the cluster's worker threads
-    when the batch starts; the :class:`DaskWatch` (its :meth:`~DaskWatch.backlog` is the
-    number of tasks to keep submitted); and the future of ``scenarios`` (None without
-    scenarios), to pass to :func:`run_tasks`.
+    Yields ``(executor, watch, table)``: the executor; the :class:`DaskWatch` (its ``threads``
+    are the cluster's when the batch starts, its :meth:`~DaskWatch.backlog` the number of tasks
+    to keep submitted); and the future of ``scenarios`` (None without scenarios), to pass to
+    :func:`run_tasks`.
     """
     import logging
 
@@ -343,7 +357,7 @@ def dask_executor(address: str, scenarios: dict | None = None, *, worker_wait: f
                 warnings.filterwarnings("ignore", "Sending large graph", UserWarning)
                 table = client.submit(_as_given, pickle.dumps(scenarios), pure=False)
         watch.poll()
-        yield client.get_executor(pure=False), watch.threads, watch, table
+        yield client.get_executor(pure=False), watch, table
     finally:
         with contextlib.suppress(Exception):  # a scheduler already gone
             client.close(timeout=DASK_CONNECT_TIMEOUT)

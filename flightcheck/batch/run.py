@@ -61,8 +61,8 @@ def _execute(tasks, on_records, todo, *, workers, scheduler, worker_wait, scenar
     worker loads them with its first run, outside the run's timed part).
     """
     if scheduler is not None:
-        with dask_executor(scheduler, scenarios, worker_wait=worker_wait, log=log) as (executor, threads, watch, table):
-            _say(log, tasks, skipped, store, f"the Dask cluster at {scheduler} ({threads} thread(s) now)")
+        with dask_executor(scheduler, scenarios, worker_wait=worker_wait, log=log) as (executor, watch, table):
+            _say(log, tasks, skipped, store, f"the Dask cluster at {scheduler} ({watch.threads} thread(s) now)")
             # a worker is its own install: each run checks it runs this code
             run_tasks(executor, tasks, on_records, window=watch.backlog, todo=todo, scenarios=table,
                       code=code_digest(), watch=watch)

@@ -12,7 +12,7 @@ from flightcheck.batch.grid import FunctionTask, PathTask
 from flightcheck.batch.records import FunctionRecord, RunRecord
 from flightcheck.seeds import run_seed, seed_doc, wind_seeds
 
-__all__ = ["HISTORY_POINTS", "can_measure_memory", "install_scenarios", "other_code", "peak_rss", "run_task",
+__all__ = ["HISTORY_POINTS", "can_measure_memory", "install_scenarios", "peak_rss", "run_task",
            "subsample", "table_from", "traced_peak", "warm_up", "worker_code"]
 
 #: Points of each run's convergence history kept in the store.
@@ -42,22 +42,6 @@ def worker_code() -> str:
 
         _WORKER_CODE.append(code_digest())
     return _WORKER_CODE[0]
-
-
-def other_code(worker: str, code: str | None, expected: str, failure: str | None = None):
-    """The :class:`InputError` for a Dask ``worker`` that runs code digest ``code``, not the batch's ``expected``.
-
-    ``code`` None with the ``failure`` (``"AttributeError: …"``) of a worker that cannot say
-    which code it runs: an older flightcheck, or none. A Dask worker is started from its own
-    install: one left at another version would compute the runs with other code than the
-    batch's ``batch.json`` names.
-    """
-    from planner.errors import InputError
-
-    what = (f"runs other flightcheck code ({code}) than this batch ({expected})" if failure is None else
-            f"cannot run this batch's code ({expected}): {failure}")
-    return InputError(f"the Dask worker {worker} {what}; install the same flightcheck on every worker, and restart "
-                      f"workers started before it changed")
 
 
 #: The scenario table a Dask worker unpacked last, and the bytes it came from (:func:`table_from`).

@@ -270,6 +270,20 @@ def _weather_options(parser) -> None:
                         help="local processes for the wind draws (default one per core from 8 draws on)")
 
 
+def _load_scenario(source, *, endpoints: bool = True):
+    """The scenario ``source`` names, refused now if its ``[flight].aircraft`` has no shipped envelope.
+
+    Every command refuses the same files: a plan or a batch flies nothing, but a plan.json of an
+    unknown aircraft would be refused only at ``smooth``.
+    """
+    from flightcheck.limits import FlightLimits
+    from planner.scenario import Scenario
+
+    scenario = Scenario.load(source, endpoints=endpoints)
+    FlightLimits.of(scenario)
+    return scenario
+
+
 def _note_off_map(scenario) -> None:
     for item in scenario.off_map():
         print(f"{scenario.name}: note: {item} lies wholly outside the map, so nothing here can meet it "
@@ -565,9 +579,8 @@ def _cmd_plan(args) -> int:
     from flightcheck.plan_file import write_plan
     from planner.encoding import ENCODINGS
     from planner.planning import plan
-    from planner.scenario import Scenario
 
-    scenario = Scenario.load(args.scenario)
+    scenario = _load_scenario(args.scenario)
     check_algorithm(args.algorithm)
     if args.encoding is not None and args.encoding not in ENCODINGS:
         raise InputError(f"--encoding: unknown encoding '{args.encoding}'; expected one of {', '.join(ENCODINGS)}")
@@ -588,10 +601,9 @@ def _cmd_plan(args) -> int:
 
 def _cmd_check(args) -> int:
     from flightcheck.pipeline import check_scenario, write_outputs
-    from planner.scenario import Scenario
 
     _check_weather(args, None)
-    scenario = Scenario.load(args.scenario)
+    scenario = _load_scenario(args.scenario)
     _note_off_map(scenario)
     check_algorithm(args.algorithm)
     _warm_up(scenario, args.algorithm)
@@ -607,10 +619,9 @@ def _cmd_check(args) -> int:
 def _cmd_verify(args) -> int:
     from flightcheck.pipeline import verify_subject, write_outputs
     from flightcheck.subject import load_subject
-    from planner.scenario import Scenario
 
     _check_weather(args, "--no-fly judges the subject as given" if args.no_fly else None)
-    scenario = Scenario.load(args.scenario, endpoints=False)
+    scenario = _load_scenario(args.scenario, endpoints=False)
     _note_off_map(scenario)
     subject = load_subject(args.subject, scenario)
     if subject.kind in ("flight", "track"):
@@ -638,9 +649,8 @@ def _cmd_export(args) -> int:
     from flightcheck.pipeline import verify_subject
     from flightcheck.plan_file import read_plan
     from flightcheck.subject import Subject, mission_subject
-    from planner.scenario import Scenario
 
-    scenario = Scenario.load(args.scenario, endpoints=False)
+    scenario = _load_scenario(args.scenario, endpoints=False)
     if scenario.frame is None:
         raise InputError(f"{scenario.source}: export needs a geo frame (a georeferenced DEM or [geo].crs) to turn x/y "
                          f"into latitude and longitude")
@@ -734,9 +744,8 @@ def _cmd_fly(args) -> int:
     from flightcheck.limits import FlightLimits
     from flightcheck.stages import fly_stage
     from flightcheck.trajectory import Trajectory, check_flight_time
-    from planner.scenario import Scenario
 
-    scenario = Scenario.load(args.scenario)
+    scenario = _load_scenario(args.scenario)
     trajectory = check_flight_time(Trajectory.read(args.trajectory), args.trajectory)
     offset = math.dist(trajectory.p[0], scenario.start)  # no overflow warning for a point at 1e308
     if offset > START_TOLERANCE:
@@ -761,9 +770,8 @@ def _cmd_smooth(args) -> int:
     from flightcheck.limits import FlightLimits
     from flightcheck.plan_file import read_plan
     from flightcheck.smoothing import smooth
-    from planner.scenario import Scenario
 
-    scenario = Scenario.load(args.scenario)
+    scenario = _load_scenario(args.scenario)
     waypoints = read_plan(args.plan, scenario)
     res = smooth(scenario, waypoints, limits=FlightLimits.of(scenario), dt=args.dt, max_repairs=args.max_repairs)
     print(f"{scenario.name}: {res.message}; {res.n_knots} knots, {res.n_variables} variables, {res.n_constraints} "
@@ -863,6 +871,7 @@ def _cmd_batch(args) -> int:
                         budget=args.max_nfev or EQUAL_BUDGET, seed=1 if args.seed is None else args.seed,
                         wind_samples=args.wind_samples or 1, wind=args.wind,
                         turbulence=args.turbulence, trace_memory=args.trace_memory)
+    scenarios = [_load_scenario(s) for s in scenarios]
     progress = _Progress("batch")
     outcome = run_batch(scenarios, algorithms=algorithms, runs=args.runs or 30, protocols=protocols,
                         settings=settings, output_dir=args.output_dir, workers=args.workers,

@@ -90,6 +90,7 @@ BAD = {
     "start under clearance": (WORLD.replace("[100.0, 100.0, 50.0]", "[100.0, 100.0, 10.0]"), "clearance floor"),
     "goal in threat": (WORLD + "\n[[threats]]\ncenter = [900.0, 900.0, 0.0]\nradius = 100.0\n", "inside threat"),
     "bad encoding": (WORLD + "\n[planning]\nencoding = 'polar'\n", "[planning].encoding"),
+    "unknown aircraft": (WORLD + "\n[flight]\naircraft = 'hexa'\n", "[flight].aircraft: unknown aircraft 'hexa'"),
 }
 
 
@@ -102,6 +103,14 @@ def test_bad_scenarios_exit_2_with_one_line(capsys, tmp_path, case):
     assert err.count("\n") == 1 and "Traceback" not in err
     assert needle in err
     assert path.name in err
+
+
+def test_a_batch_refuses_an_unknown_aircraft_before_it_writes_anything(capsys, tmp_path):
+    # a plan-stage batch flies nothing, but its scenario is judged as every other command judges it
+    path = write(tmp_path, WORLD + "\n[flight]\naircraft = 'hexa'\n")
+    code, out, err = run(capsys, "batch", str(path), "--runs", "1", "--output-dir", str(tmp_path / "b"))
+    assert code == 2 and err.count("\n") == 1 and "unknown aircraft 'hexa'" in err
+    assert not (tmp_path / "b").exists()
 
 
 def test_bad_dems_exit_2(capsys, tmp_path):

@@ -645,8 +645,7 @@ def _cmd_export(args) -> int:
     import numpy as np
 
     from flightcheck import missions
-    from flightcheck.limits import FlightLimits
-    from flightcheck.pipeline import verify_subject
+    from flightcheck.pipeline import note_fence_left_out, verify_subject
     from flightcheck.plan_file import read_plan
     from flightcheck.subject import Subject, mission_subject
 
@@ -668,24 +667,12 @@ def _cmd_export(args) -> int:
         raise InputError(f"{args.plan}: waypoints[{i}] ({waypoints[i, 0]:.1f}, {waypoints[i, 1]:.1f}) is outside "
                          f"{scenario.name}'s map (x {x0:.1f} to {x1:.1f}, y {y0:.1f} to {y1:.1f} m): a plan of another "
                          f"scenario?")
-    zones = tuple(getattr(scenario, "zones", ()))
-    circles = tuple(t for t in scenario.threats if t.shape == "cylinder")
-    frame, terrain = scenario.frame, scenario.terrain
-    if args.format == "qgc":
-        from flightcheck.pipeline import note_fence_left_out
-
-        zones, left_out = missions.fence_zones(missions.flown_path(waypoints, args.end), zones, scenario)
-        note_fence_left_out(left_out, args.output.name)
-        written = missions.write_qgc_plan(args.output, waypoints, frame, terrain, altitude=args.altitude, zones=zones,
-                                          circles=circles, cruise_speed=scenario.flight.cruise_speed, end=args.end,
-                                          speed=FlightLimits.of(scenario).cruise_speed)
-    elif args.format == "waypoints":
-        written = missions.write_waypoints(args.output, waypoints, frame, terrain, altitude=args.altitude,
-                                           end=args.end, speed=FlightLimits.of(scenario).cruise_speed)
-    elif args.format == "geojson":
-        written = missions.write_geojson_path(args.output, waypoints, frame, terrain, altitude=args.altitude)
-    else:
-        written = missions.write_kml(args.output, waypoints, frame)
+    # what each format's writer takes of the command line: --format kml and geojson refused the rest above
+    mission = {"altitude": args.altitude, "end": args.end}
+    given = {"qgc": mission, "waypoints": mission, "geojson": {"altitude": args.altitude}, "kml": {}}[args.format]
+    options, left_out = missions.mission_options(scenario, waypoints, args.format, **given)
+    note_fence_left_out(left_out, args.output.name)
+    written = missions.write_path(args.output, waypoints, scenario.frame, scenario.terrain, fmt=args.format, **options)
     print(f"wrote {written} ({args.format}, {len(waypoints)} points, altitudes {args.altitude})")
     # written either way (the ground station may want to see it), but the exit status tells; a
     # mission is judged as read back, as `verify --no-fly` reads it: an RTL adds the way home

@@ -80,10 +80,12 @@ __all__ = [
     "INCLUSION_CIRCLE_VERTICES",
     "Mission",
     "SKIPPED_COMMANDS",
+    "FORMAT_OF_SUFFIX",
     "TRACK_TOPICS",
     "fence_zones",
     "flown_path",
     "mission_for_scenario",
+    "mission_options",
     "read_geojson_path",
     "read_mission",
     "read_qgc_plan",
@@ -1255,42 +1257,74 @@ def write_kml(path: str | os.PathLike, points_xyz, frame, name: str = "flightche
     return atomic_write_text(path, text)
 
 
-def write_path(path: str | os.PathLike, points_xyz, frame, terrain, **options) -> Path:
-    """Write the path in the format its suffix names: ``.plan``, ``.waypoints``, ``.geojson``/``.json``, ``.kml``."""
+#: The formats :func:`write_path` writes, by the suffix a file of each has.
+FORMAT_OF_SUFFIX = {".plan": "qgc", ".waypoints": "waypoints", ".geojson": "geojson", ".json": "geojson", ".kml": "kml"}
+
+
+def _format_of(path) -> str:
     suffix = Path(path).suffix.lower()
-    if suffix == ".plan":
-        return write_qgc_plan(path, points_xyz, frame, terrain, **options)
-    if suffix == ".waypoints":
-        return write_waypoints(path, points_xyz, frame, terrain, **options)
-    if suffix in (".geojson", ".json"):
-        return write_geojson_path(path, points_xyz, frame, terrain, **options)
-    if suffix == ".kml":
-        return write_kml(path, points_xyz, frame, **options)
-    raise InputError(f"{path}: unknown export format {suffix or '(no suffix)'}; expected .plan, .waypoints, "
-                     f".geojson or .kml")
+    if suffix not in FORMAT_OF_SUFFIX:
+        raise InputError(f"{path}: unknown export format {suffix or '(no suffix)'}; expected .plan, .waypoints, "
+                         f".geojson or .kml")
+    return FORMAT_OF_SUFFIX[suffix]
 
 
-def write_path_for_scenario(path: str | os.PathLike, points_xyz, scenario, **options) -> Path:
-    """:func:`write_path` with the scenario's frame and terrain, as ``flightcheck export`` writes it.
+def write_path(path: str | os.PathLike, points_xyz, frame, terrain, *, fmt: str | None = None, **options) -> Path:
+    """Write the path in format ``fmt`` (``"qgc"``, ``"waypoints"``, ``"geojson"``, ``"kml"``).
 
-    A ``.plan`` or ``.waypoints`` mission sets the speed the scenario is judged at
-    (``DO_CHANGE_SPEED``); a ``.plan`` also carries the scenario's cruise speed, its zones that
-    a fence can hold for this path (:func:`fence_zones`) as exclusion polygons and its cylinder
-    threats as exclusion circles. Options given win.
+    By default the format the suffix names: ``.plan``, ``.waypoints``, ``.geojson``/``.json``,
+    ``.kml``. ``options`` go to that format's writer.
     """
-    from flightcheck.limits import FlightLimits
+    fmt = fmt or _format_of(path)
+    if fmt == "kml":
+        return write_kml(path, points_xyz, frame, **options)
+    writer = {"qgc": write_qgc_plan, "waypoints": write_waypoints, "geojson": write_geojson_path}[fmt]
+    return writer(path, points_xyz, frame, terrain, **options)
 
-    suffix = Path(path).suffix.lower()
-    if suffix in (".plan", ".waypoints") and "speed" not in options:
+
+def mission_options(scenario, points_xyz, fmt: str, **given) -> tuple[dict, tuple]:
+    """What a file of format ``fmt`` holds of ``scenario`` besides the path, and the zones its fence leaves out.
+
+    The keyword arguments of the format's writer (:func:`write_path`), as ``flightcheck
+    export`` and ``check`` write them: a ``"qgc"`` or ``"waypoints"`` mission sets the speed
+    the scenario is judged at (``speed``, ``FlightLimits.cruise_speed``, as ``DO_CHANGE_SPEED``);
+    a ``"qgc"`` one also carries the scenario's cruise speed, the zones a fence can hold for
+    the path it flies (:func:`fence_zones`; the zones given as ``inclusion`` go as inclusion
+    fences instead) as exclusion polygons, and the cylinder threats as exclusion circles.
+    ``given`` options win, and what they give is not worked out.
+
+    Returns
+    -------
+    options : dict
+        ``given`` with the scenario's additions.
+    left_out : tuple of Zone
+        The zones the fence cannot hold (empty but for ``"qgc"``), for a note to the user.
+    """
+    options = dict(given)
+    left_out: tuple = ()
+    if fmt in ("qgc", "waypoints") and "speed" not in options:
+        from flightcheck.limits import FlightLimits
+
         options["speed"] = FlightLimits.of(scenario).cruise_speed
-    if suffix == ".plan":
+    if fmt == "qgc":
         if "cruise_speed" not in options:
             options["cruise_speed"] = scenario.flight.cruise_speed
         if "zones" not in options:
+            inclusion = options.get("inclusion", ())
+            zones = tuple(z for z in getattr(scenario, "zones", ()) if not any(z is i for i in inclusion))
             flown = flown_path(points_xyz, options.get("end", "waypoint"))
-            options["zones"] = fence_zones(flown, tuple(getattr(scenario, "zones", ())), scenario)[0]
-        options.setdefault("circles", tuple(t for t in getattr(scenario, "threats", ()) if t.shape == "cylinder"))
-    return write_path(path, points_xyz, scenario.frame, scenario.terrain, **options)
+            options["zones"], left_out = fence_zones(flown, zones, scenario)
+        if "circles" not in options:
+            options["circles"] = tuple(t for t in getattr(scenario, "threats", ()) if t.shape == "cylinder")
+    return options, left_out
+
+
+def write_path_for_scenario(path: str | os.PathLike, points_xyz, scenario, *, fmt: str | None = None,
+                            **options) -> Path:
+    """:func:`write_path` with the scenario's frame, terrain and :func:`mission_options`, as ``flightcheck export`` writes it."""
+    fmt = fmt or _format_of(path)
+    options, _ = mission_options(scenario, points_xyz, fmt, **options)
+    return write_path(path, points_xyz, scenario.frame, scenario.terrain, fmt=fmt, **options)
 
 
 # --- flown tracks in ------------------------------------------------------------------------------

@@ -445,15 +445,11 @@ def write_outputs(scenario, result: CheckResult, output_dir) -> dict[str, Path]:
         altitude = {"relative": "relative", "terrain": "terrain_frame"}.get(getattr(subject, "altitude", ""), "amsl")
         try:
             if result.path is not None:
-                zones = tuple(z for z in scenario.zones if not any(z is i for i in inclusion))
-                zones, left_out = missions.fence_zones(missions.flown_path(result.path, end), zones, scenario)
+                options, left_out = missions.mission_options(scenario, result.path, "qgc", altitude=altitude, end=end,
+                                                             inclusion=inclusion, speed=_judged_speed(result))
                 note_fence_left_out(left_out, "mission.plan")
-                files["mission"] = missions.write_qgc_plan(
-                    out / "mission.plan", result.path, scenario.frame, scenario.terrain, altitude=altitude,
-                    zones=zones,
-                    circles=tuple(t for t in scenario.threats if t.shape == "cylinder"),
-                    inclusion=inclusion, cruise_speed=scenario.flight.cruise_speed, end=end,
-                    speed=_judged_speed(result))
+                files["mission"] = missions.write_qgc_plan(out / "mission.plan", result.path, scenario.frame,
+                                                           scenario.terrain, **options)
             # the track flown: by the simulator, or by the vehicle whose log is judged
             flown = result.flight.p if result.flight is not None else (
                 subject.points if subject is not None and subject.kind == "track" else None)

@@ -413,6 +413,22 @@ def test_export_then_verify_gives_the_same_path(tmp_path, capsys, site, fmt, suf
     assert f"jacksboro: {back.description}: feasible" in printed
 
 
+@pytest.mark.parametrize("fmt,suffix", [("qgc", ".plan"), ("waypoints", ".waypoints"), ("geojson", ".geojson"),
+                                        ("kml", ".kml")])
+def test_export_writes_what_write_path_for_scenario_writes(tmp_path, capsys, site, fmt, suffix):
+    # one owner of what a mission holds of its scenario (speeds, fence, circles): the command and the API agree
+    P = load_subject(MISSION, site).points
+    (tmp_path / "plan.json").write_text(json.dumps({"waypoints": P.tolist()}))
+    code, _, err = run(["export", SITE, tmp_path / "plan.json", "--format", fmt, "--output", tmp_path / "cli.txt"],
+                       capsys)
+    assert code == 0, err
+    api = missions.write_path_for_scenario(tmp_path / f"api{suffix}", P, site)
+    assert (tmp_path / "cli.txt").read_text() == api.read_text()
+    if fmt == "qgc":
+        doc = json.loads(api.read_text())
+        assert doc["mission"]["cruiseSpeed"] == site.flight.cruise_speed and doc["geoFence"]["polygons"]
+
+
 def test_export_kml_is_absolute_and_refuses_other_altitudes(tmp_path, capsys, site):
     P = load_subject(MISSION, site).points
     (tmp_path / "plan.json").write_text(json.dumps({"waypoints": P.tolist()}))

@@ -113,17 +113,19 @@ def _mean(xs) -> float | None:
     return float(np.mean(v)) if v else None
 
 
-def _min(xs) -> float | None:
+def least(xs) -> float | None:
+    """The smallest of ``xs`` that are not None, or None when none is."""
     v = [float(x) for x in xs if x is not None]
     return min(v) if v else None
 
 
-def _max(xs) -> float | None:
+def most(xs) -> float | None:
+    """The largest of ``xs`` that are not None, or None when none is."""
     v = [float(x) for x in xs if x is not None]
     return max(v) if v else None
 
 
-def _by_run(records: list) -> list:
+def one_per_run(records: list) -> list:
     """One record per run (the first wind sample's): the plan and smoothing fields are the run's."""
     seen, out = set(), []
     for r in sorted(records, key=lambda r: (r.run, r.wind_sample or 0)):
@@ -142,7 +144,7 @@ def path_row(records: list) -> dict:
     Figures 5 and 6, when it is feasible (None when no run is); ``mean_length_m`` and ``mean_avg_height_m`` average the feasible runs (an
     infeasible path may be short because it cuts through a threat).
     """
-    runs = _by_run(records)
+    runs = one_per_run(records)
     costs = _values(r.cost for r in runs)
     d = describe(costs)
     feasible = [r for r in runs if r.feasible]
@@ -172,11 +174,11 @@ def path_row(records: list) -> dict:
             # flown: a run without a trajectory has a flight record that did not fly (and did not pass)
             "flights": sum(r.flight_end is not None for r in flights),
             "pass_rate": sum(bool(r.passed) for r in flights) / len(flights),
-            "min_clearance_m": _min(r.flight_min_clearance for r in flights),
+            "min_clearance_m": least(r.flight_min_clearance for r in flights),
             "mean_tracking_error_m": _mean(r.tracking_error_mean for r in flights),
-            "max_tracking_error_m": _max(r.tracking_error_max for r in flights),
+            "max_tracking_error_m": most(r.tracking_error_max for r in flights),
             "mean_cross_track_error_m": _mean(r.cross_track_error_mean for r in flights),
-            "max_cross_track_error_m": _max(r.cross_track_error_max for r in flights),
+            "max_cross_track_error_m": most(r.cross_track_error_max for r in flights),
         })
     return row
 
@@ -191,14 +193,14 @@ def summarise(records: list, scenarios: Sequence[str], algorithms: Sequence[str]
     for s in scenarios:
         for p in protocols:
             ref = cells.get((s, p, REFERENCE))
-            ref_costs = [r.cost for r in _by_run(ref)] if ref else None
+            ref_costs = [r.cost for r in one_per_run(ref)] if ref else None
             for a in algorithms:
                 recs = cells.get((s, p, a))
                 if not recs:
                     continue
                 row = {"scenario": s, "protocol": p, "algorithm": a, **path_row(recs)}
                 if a != REFERENCE and ref_costs:
-                    row["p_value"], row["vs_schho"] = ranksum(ref_costs, [r.cost for r in _by_run(recs)])
+                    row["p_value"], row["vs_schho"] = ranksum(ref_costs, [r.cost for r in one_per_run(recs)])
                 else:
                     row["p_value"], row["vs_schho"] = None, ""
                 rows.append(row)

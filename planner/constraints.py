@@ -1168,7 +1168,7 @@ def format_point(p) -> str:
     return f"({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f})"
 
 
-def _point_problems(scenario, point, name: str) -> list[tuple[str, str]]:
+def point_problems_and_keys(scenario, point, name: str) -> list[tuple[str, str]]:
     """``(message, settings)`` per problem of :func:`point_problems`.
 
     ``settings`` names the scenario keys (and the terrain) the point breaks, for a scenario
@@ -1228,7 +1228,7 @@ def point_problems(scenario, point, name: str) -> list[str]:
         floor, above the ceiling, inside a threat (one per threat), inside a no-fly zone (one
         per zone).
     """
-    return [message for message, _ in _point_problems(scenario, point, name)]
+    return [message for message, _ in point_problems_and_keys(scenario, point, name)]
 
 
 def _exact_segments(w: KernelWorld, P: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -1273,14 +1273,6 @@ def _exact_zones(w: KernelWorld, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     call(zone_kernel, P[None], _NO_ENDS, w.zone_edges, info, w.elevation, w.x_min, w.y_min, w.cell_size, np.empty(1),
          zlen, zt, python_seconds=seconds)
     return zlen[0], zt[0]
-
-
-def _outside_map(scenario, P: np.ndarray) -> np.ndarray:
-    """Horizontal distance of each vertex ``P (m, 3)`` outside the map, m (0 on it), shape (m,)."""
-    x_min, x_max, y_min, y_max = scenario.terrain.extent
-    ex = np.maximum(0.0, np.maximum(x_min - P[:, 0], P[:, 0] - x_max))
-    ey = np.maximum(0.0, np.maximum(y_min - P[:, 1], P[:, 1] - y_max))
-    return np.hypot(ex, ey)
 
 
 def _below_base_distance(a: np.ndarray, b: np.ndarray, center: np.ndarray, radius: float) -> float:
@@ -1450,7 +1442,7 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
                       f"vertex {v} {format_point(P[v])} is {format_amount(P[v, 2] - lim.ceiling)} m above the {lim.ceiling:g} m ceiling")
         )
     x_min, x_max, y_min, y_max = scenario.terrain.extent
-    outside = _outside_map(scenario, P)
+    outside = scenario.terrain.distance_off_map(P[:, 0], P[:, 1])
     for v in np.flatnonzero(outside > TOLERANCE):
         out.append(
             Violation("map", float(outside[v]), "m", int(v), _pos(P[v]),
@@ -1520,7 +1512,7 @@ def zone_lengths(scenario, path, *, world: KernelWorld | None = None) -> np.ndar
 
 __all__ = [
     "CONSTRAINTS", "N_CONSTRAINTS", "TOLERANCE", "CheckReport", "KernelWorld", "Violation", "assert_feasible", "check",
-    "check_track", "point_problems", "population_violations", "zone_lengths",
+    "check_track", "point_problems", "point_problems_and_keys", "population_violations", "zone_lengths",
 ]
 
 
@@ -1642,7 +1634,7 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
         out.append(Violation("ceiling", float(over[i]), "m", int(i), _pos(P[i]),
                              f"at {when(i)} the track is at {format_point(P[i])}, {format_amount(over[i])} m above the "
                              f"{lim.ceiling:g} m ceiling", time_at(i)))
-    outside = _outside_map(scenario, P)
+    outside = scenario.terrain.distance_off_map(P[:, 0], P[:, 1])
     for a, b in _runs(outside > TOLERANCE):
         i = a + int(np.argmax(outside[a:b + 1]))
         out.append(Violation("map", float(outside[i]), "m", int(i), _pos(P[i]),

@@ -15,3 +15,15 @@ class InputError(ValueError):
 def where(source: str | None, key: str) -> str:
     """Prefix ``"source: key"`` for an error message (``source`` may be None)."""
     return f"{source}: {key}" if source else key
+
+
+def check_positive_int(name: str, value: object, *, allow_none: bool = False) -> int | None:
+    """``value`` as an int if it is an integer > 0 (or None, with ``allow_none``), else an InputError naming ``name``."""
+    import numbers
+
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value <= 0:
+        expected = "a positive integer or None" if allow_none else "a positive integer"
+        raise InputError(f"{name} must be {expected}, got {value!r}")
+    return int(value)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import numbers
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -13,7 +12,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from planner.errors import InputError
+from planner.errors import InputError, check_positive_int
 from planner.files import atomic_write_text
 
 # --------------------------------------------------------------- functions
@@ -173,8 +172,7 @@ def shifted(name: str, n: int, seed: int | np.random.SeedSequence | np.random.Ge
         Named ``"shifted_<name>"``, with ``shift`` the optimum (n,).
     """
     base = _function(name)
-    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n <= 0:
-        raise InputError(f"n must be a positive integer, got {n!r}")
+    check_positive_int("n", n)
     rng = np.random.default_rng(seed)
     margin = 0.1 * (base.upper - base.lower)
     point = rng.uniform(base.lower + margin, base.upper - margin, int(n))
@@ -286,12 +284,10 @@ def run_study(
     algorithms = list(registry if algorithms is None else algorithms)
     for a in algorithms:
         optimizers.get(a)  # InputError for an unknown name
-    if isinstance(runs, bool) or not isinstance(runs, numbers.Integral) or runs <= 0:
-        raise InputError(f"runs must be a positive integer, got {runs!r}")
+    check_positive_int("runs", runs)
     dims = list(dims)
     for n in dims:
-        if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n <= 0:
-            raise InputError(f"dims must be positive integers, got {n!r}")
+        check_positive_int("each of dims", n)
     total = len(FUNCTIONS) * len(dims) * len(algorithms) * runs
     done = 0
     rows: list[dict] = []

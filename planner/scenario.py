@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.constraints import _outside_map, _point_problems
+from planner.constraints import point_problems_and_keys
 from planner.errors import InputError
 from planner.geo import Frame
 from planner.terrain import HEIGHT_UNIT_NAMES, Peak, Terrain, load_dem, peaks_terrain
@@ -229,7 +229,8 @@ class Scenario:
         x0, x1, y0, y1 = self.terrain.extent
         out = []
         if self.threats:
-            outside = _outside_map(self, self.threat_arrays.center)
+            c = self.threat_arrays.center
+            outside = self.terrain.distance_off_map(c[:, 0], c[:, 1])
             out += [f"threat T{k} ({t.describe()})" for k, t in enumerate(self.threats) if outside[k] >= t.radius]
         for k, z in enumerate(self.zones):
             e = np.asarray(z.exterior)
@@ -671,7 +672,7 @@ def _validate_world(sc: Scenario) -> None:
     for key, p in (("[start].position", sc.start), ("[goal].position", sc.goal)):
         if p is None:
             continue
-        problems = _point_problems(sc, p, key)
+        problems = point_problems_and_keys(sc, p, key)
         if problems:
             message, settings = problems[0]
             raise InputError(f"{src}: {message} ({settings})")

@@ -153,6 +153,14 @@ class Terrain:
         y = np.asarray(y, dtype=float)
         return (x >= x_min) & (x <= x_max) & (y >= y_min) & (y <= y_max)
 
+    def distance_off_map(self, x, y) -> np.ndarray:
+        """Horizontal distance of ``(x, y)`` from the map, m: 0 on it; any shape."""
+        x_min, x_max, y_min, y_max = self.extent
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        ex = np.maximum(0.0, np.maximum(x_min - x, x - x_max))
+        return np.hypot(ex, np.maximum(0.0, np.maximum(y_min - y, y - y_max)))
+
     def height(self, x, y) -> np.ndarray:
         """Bilinear terrain height at ``(x, y)``, m; NaN outside the map.
 

@@ -6,11 +6,9 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
-import numpy as np
-
 from flightcheck.limits import check_turbulence
 from flightcheck.seeds import check_seed
-from planner.errors import InputError
+from planner.errors import InputError, check_positive_int
 
 __all__ = ["EQUAL_BUDGET", "FunctionTask", "PAPER_CASES", "PROTOCOLS", "PathTask", "STAGES", "Settings",
            "function_grid", "path_grid"]
@@ -23,12 +21,6 @@ PAPER_CASES = ("paper-case1", "paper-case2", "paper-case3", "paper-case4")
 #: cases (13 728 over 120 runs, see docs/paper-experiment.md) rounded up to the thousand, so the
 #: budget protocol gives every baseline what SCHHO spends under the paper protocol.
 EQUAL_BUDGET = 14000
-
-
-def _positive_int(name: str, v) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v <= 0:
-        raise InputError(f"{name} must be a positive integer, got {v!r}")
-    return int(v)
 
 
 @dataclass(frozen=True)
@@ -81,7 +73,7 @@ class Settings:
         if self.stage not in STAGES:
             raise InputError(f"stage must be one of {', '.join(STAGES)}, got {self.stage!r}")
         for name in ("pop_size", "iterations", "budget", "wind_samples"):
-            _positive_int(name, getattr(self, name))
+            check_positive_int(name, getattr(self, name))
         check_seed(self.seed)
         if self.wind is not None:
             if len(self.wind) != 3 or not all(math.isfinite(float(c)) for c in self.wind):

@@ -17,7 +17,7 @@ from flightcheck.batch.executor import (DEFAULT_WORKER_WAIT, check_scheduler, da
 from flightcheck.batch.grid import Settings, function_grid, path_grid
 from flightcheck.batch.store import MANIFEST_FILE, RESULTS_FILE, ResultStore, check_manifest
 from flightcheck.seeds import check_seed
-from planner.errors import InputError
+from planner.errors import InputError, check_positive_int
 from planner.files import atomic_write_json
 
 __all__ = ["BatchOutcome", "run_batch", "run_function_batch"]
@@ -266,12 +266,6 @@ def _seconds(name: str, v) -> float:
     return float(v)
 
 
-def _positive(name: str, v) -> int:
-    from flightcheck.batch.grid import _positive_int
-
-    return _positive_int(name, v)
-
-
 def run_batch(
     scenarios: Sequence,
     algorithms: Sequence[str] | None = None,
@@ -338,7 +332,7 @@ def run_batch(
     if len(set(names)) != len(names):
         raise InputError(f"two scenarios share a name ({', '.join(names)}); runs are keyed by name")
     algorithms = _check_algorithms(algorithms)
-    runs = _positive("runs", runs)
+    runs = check_positive_int("runs", runs)
     worker_wait = _seconds("worker_wait", worker_wait)
     protocols = list(dict.fromkeys(protocols))
     for p in protocols:
@@ -410,7 +404,7 @@ def run_function_batch(
     """
     write_report = _renamed_report(report, write_report)
     algorithms = _check_algorithms(algorithms)
-    runs = _positive("runs", runs)
+    runs = check_positive_int("runs", runs)
     worker_wait = _seconds("worker_wait", worker_wait)
     dims = [int(n) for n in dims]
     if not dims or min(dims) <= 0:
@@ -422,7 +416,7 @@ def run_function_batch(
     for v in variants:
         if v not in ("plain", "shifted"):
             raise InputError(f"variant must be plain or shifted, got {v!r}")
-    pop_size, iterations = _positive("pop_size", pop_size), _positive("iterations", iterations)
+    pop_size, iterations = check_positive_int("pop_size", pop_size), check_positive_int("iterations", iterations)
     check_seed(seed)
     tasks = function_grid(dims, runs, variants, algorithms, pop_size, iterations, seed)
     manifest = {

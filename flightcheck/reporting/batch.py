@@ -13,7 +13,7 @@ import numpy as np
 
 from flightcheck.reporting import figures as F
 from flightcheck.reporting.html import esc, figure, fmt, page, table
-from flightcheck.stats import FUNCTION_COLUMNS, REFERENCE, SUMMARY_COLUMNS
+from flightcheck.stats import FUNCTION_COLUMNS, REFERENCE, SUMMARY_COLUMNS, one_per_run
 from planner.files import atomic_write_bytes, atomic_write_json, atomic_write_text, json_safe
 
 __all__ = ["FIGURES_DIR", "PATH_FIGURES", "centre_bias_rows", "claim_cells", "convergence_curves",
@@ -83,20 +83,13 @@ def _cells(records) -> dict[tuple, list]:
     return cells
 
 
-def _runs(recs):
-    # a flown run has a record per wind sample: the plan is drawn and counted once
-    from flightcheck.stats import _by_run
-
-    return _by_run(recs)
-
-
 def _costs(recs) -> list[float]:
     return [np.nan if r.cost is None else r.cost for r in recs]
 
 
 def _best_waypoints(recs) -> tuple[np.ndarray, bool]:
     """The waypoints of the lowest-cost run of a cell, and whether that run's path is feasible."""
-    runs = _runs(recs)
+    runs = one_per_run(recs)
     costs = [np.inf if r.cost is None else r.cost for r in runs]
     best = runs[int(np.argmin(costs))]
     return np.asarray(best.waypoints), bool(best.feasible)
@@ -201,7 +194,7 @@ def fig_cost_boxplots(scenarios, cells, algorithms, protocols):
     colours = _colours(algorithms)
     fig, _, panels = _scenario_panels(scenarios, protocols)
     for ax, sc, p in panels:
-        data = {a: _costs(_runs(cells[sc.name, p, a])) for a in algorithms if cells.get((sc.name, p, a))}
+        data = {a: _costs(one_per_run(cells[sc.name, p, a])) for a in algorithms if cells.get((sc.name, p, a))}
         _boxplot(ax, data, colours)
         _log_if_wide(ax, [x for d in data.values() for x in d])
         log = " (log scale)" if ax.get_yscale() == "log" else ""
@@ -257,7 +250,7 @@ def fig_convergence(scenarios, cells, algorithms, protocols):
     for ax, sc, p in panels:
         for a in algorithms:
             if recs := cells.get((sc.name, p, a)):
-                _convergence(ax, _runs(recs), colours[a], a)
+                _convergence(ax, one_per_run(recs), colours[a], a)
         ax.set_yscale("log")
         ax.set_xlabel("evaluations (nfev)", fontsize=8)
         ax.set_ylabel("best cost so far (log scale)", fontsize=8)
@@ -395,7 +388,7 @@ def flown_limits_rows(scenario, cells: dict, algorithms, protocols) -> tuple[lis
 
     from flightcheck.limits import FlightLimits
     # records hold no non-finite numbers (they are None), so the summary's own extremes serve
-    from flightcheck.stats import _max as _most, _min as _least, wilson_interval
+    from flightcheck.stats import least, most, wilson_interval
 
     env = FlightLimits.of(scenario).aircraft
     floor = scenario.limits.min_clearance
@@ -407,8 +400,8 @@ def flown_limits_rows(scenario, cells: dict, algorithms, protocols) -> tuple[lis
                 continue
             passed = sum(bool(r.passed) for r in flights)
             lo, hi = wilson_interval(passed, len(flights))
-            clearance = _least(r.flight_min_clearance for r in flights)
-            energy = _most(r.energy_wh for r in flights)
+            clearance = least(r.flight_min_clearance for r in flights)
+            energy = most(r.energy_wh for r in flights)
             needed = None if energy is None else env.energy_needed_wh(energy)
             reasons = Counter(r.flight_violation or r.trajectory_violation or r.violation or "failed"
                               for r in flights if not r.passed)
@@ -416,8 +409,8 @@ def flown_limits_rows(scenario, cells: dict, algorithms, protocols) -> tuple[lis
             rows.append([p, a, str(len(flights)), f"{passed} of {len(flights)} ({lo:.2f}–{hi:.2f})",
                          fmt(clearance, ".1f"), fmt(None if clearance is None else clearance - floor, ".1f"),
                          fmt(needed, ".1f"), fmt(None if needed is None else env.battery_wh - needed, ".1f"),
-                         fmt(_most(r.flight_time for r in flights), ".1f"),
-                         fmt(_most(r.tracking_error_max for r in flights), ".2f"), common])
+                         fmt(most(r.flight_time for r in flights), ".1f"),
+                         fmt(most(r.tracking_error_max for r in flights), ".2f"), common])
             classes.append("fails" if passed < len(flights) else "")
     return rows, classes
 

@@ -10,7 +10,7 @@ from typing import Callable, ClassVar
 
 import numpy as np
 
-from planner.errors import InputError
+from planner.errors import InputError, check_positive_int
 
 #: A vectorised objective: ``X.shape == (pop, D)`` float64 in, ``(pop,)`` out.
 Objective = Callable[[np.ndarray], np.ndarray]
@@ -419,15 +419,6 @@ def get(name: str) -> type[Optimizer]:
 
 # ------------------------------------------------------------------ minimize
 
-def _positive_int(option: str, value: object, allow_none: bool = False) -> int | None:
-    if value is None and allow_none:
-        return None
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value <= 0:
-        expected = "a positive integer or None" if allow_none else "a positive integer"
-        raise InputError(f"{option} must be {expected}, got {value!r}")
-    return int(value)
-
-
 def check_seed(seed: object) -> None:
     """An InputError unless ``seed`` is a non-negative int, a ``numpy.random.Generator``, a ``SeedSequence`` or None."""
     if seed is None or isinstance(seed, (np.random.Generator, np.random.SeedSequence)):
@@ -510,9 +501,9 @@ def minimize(
     if not callable(f):
         raise InputError(f"f must be callable, got {type(f).__name__}")
     lo, hi = _bounds(lower, upper)
-    pop_size = _positive_int("pop_size", pop_size)
-    iterations = _positive_int("iterations", iterations, allow_none=True)
-    max_nfev = _positive_int("max_nfev", max_nfev, allow_none=True)
+    pop_size = check_positive_int("pop_size", pop_size)
+    iterations = check_positive_int("iterations", iterations, allow_none=True)
+    max_nfev = check_positive_int("max_nfev", max_nfev, allow_none=True)
     if iterations is None and max_nfev is None:
         raise InputError("iterations and max_nfev cannot both be None; give at least one limit")
     if callback is not None and not callable(callback):

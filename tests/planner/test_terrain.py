@@ -86,6 +86,13 @@ def test_contains_includes_the_boundary_only(t3):
     assert t3.extent == (0.0, 20.0, 0.0, 20.0)
 
 
+def test_distance_off_map_is_zero_on_it_and_to_the_nearest_edge_or_corner_off_it(t3):
+    xs = np.array([10.0, 20.0, -3.0, 10.0, 23.0, -3.0])
+    ys = np.array([10.0, 0.0, 10.0, 25.0, 24.0, -4.0])
+    np.testing.assert_allclose(t3.distance_off_map(xs, ys), [0.0, 0.0, 3.0, 5.0, 5.0, 5.0])
+    np.testing.assert_array_equal(t3.distance_off_map(xs, ys) == 0.0, t3.contains(xs, ys))
+
+
 def test_grid_convention_non_square_grid_with_non_zero_origin():
     ny, nx = 3, 5
     z = np.array([[100.0 * i + j for j in range(nx)] for i in range(ny)])

@@ -23,14 +23,14 @@ from flightcheck.smoothing.nlp import (
     KNOT_SPACING,
     MAX_KNOTS,
     MIN_KNOTS,
-    _build,
-    _polyline,
-    _Problem,
-    _start_point,
-    _unpack,
+    Problem,
+    build,
     guess_profile,
     initial_guess,
+    polyline,
     sample,
+    start_point,
+    unpack,
 )
 from flightcheck.smoothing.results import Attempt, Margins, SmoothResult, SmoothStatus
 from flightcheck.smoothing.surrogate import TerrainSurrogate, terrain_surrogate
@@ -70,7 +70,7 @@ class _Setup:
 class _Solve:
     """One attempt as the repair loop sees it: the NLP, its record, and the checked trajectory if IPOPT gave one."""
 
-    problem: _Problem
+    problem: Problem
     attempt: Attempt
     trajectory: Trajectory | None
     report: CheckReport | None  # check_track of trajectory at dt
@@ -116,9 +116,9 @@ def _solve(setup: _Setup, n: int, margins: Margins, dense_geometry: bool, remain
     speed, accel = guess_profile(setup.planned)
     ref = initial_guess(setup.waypoints, speed, accel, n)
     wall = min(float(setup.ipopt_options.get("max_wall_time", 20.0)), max(remaining, 1.0))
-    prob = _build(setup.scenario, setup.planned, setup.surrogate, ref, setup.start, setup.goal, margins, setup.dt,
+    prob = build(setup.scenario, setup.planned, setup.surrogate, ref, setup.start, setup.goal, margins, setup.dt,
                   dense_geometry, {**setup.ipopt_options, "max_wall_time": wall})
-    x0 = _start_point(prob, ref, warm)
+    x0 = start_point(prob, ref, warm)
     t0 = time.perf_counter()
     with _ctrl_c_kept():
         sol = prob.solver(x0=x0, lbx=prob.lbx, ubx=prob.ubx, lbg=prob.lbg, ubg=prob.ubg)
@@ -127,7 +127,7 @@ def _solve(setup: _Setup, n: int, margins: Margins, dense_geometry: bool, remain
     status = str(stats.get("return_status", "unknown"))
     iterations = int(stats.get("iter_count", 0))
     ok = bool(stats.get("success", False)) or status == "Solved_To_Acceptable_Level"
-    T, p, v, a, j = _unpack(np.asarray(sol["x"]).ravel(), n)
+    T, p, v, a, j = unpack(np.asarray(sol["x"]).ravel(), n)
     if not ok or not (math.isfinite(T) and T > 0):
         return _Solve(prob, Attempt(n, margins, status, iterations, t_solve, -1, ""), None, None, math.nan)
     traj = sample(T, p, v, a, j, setup.dt)
@@ -217,7 +217,7 @@ def _endpoint_problem(scenario, W: np.ndarray) -> str:
     problems = point_problems(scenario, W[0], "start") + point_problems(scenario, W[-1], "goal")
     if problems:
         return problems[0]
-    if _polyline(W)[1][-1] < 1e-6:
+    if polyline(W)[1][-1] < 1e-6:
         return "start and goal coincide"
     return ""
 
@@ -305,7 +305,7 @@ def smooth(
     if problem:
         st = SmoothStatus.ENDPOINT_INFEASIBLE
         return SmoothResult(st, f"{st.value}: {problem}", None, None, total_time=time.perf_counter() - t_start)
-    length = _polyline(W)[1][-1]
+    length = polyline(W)[1][-1]
     n = int(knots) if knots is not None else int(np.clip(round(length / KNOT_SPACING), MIN_KNOTS, MAX_KNOTS))
     if n < 2:
         raise InputError(f"knots must be at least 2, got {n}")

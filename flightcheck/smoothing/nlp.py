@@ -108,7 +108,9 @@ NX = 10  #: state per knot: p (3), v (3), a (3) and the track length flown so fa
 
 
 @dataclass(frozen=True)
-class _Guess:
+class Guess:
+    """A trajectory on ``N`` intervals that the NLP starts from and tracks: duration s, knot states, jerks."""
+
     T: float
     p: np.ndarray  # (N + 1, 3)
     v: np.ndarray
@@ -117,7 +119,7 @@ class _Guess:
     tangent: np.ndarray  # (N + 1, 3) planned direction at each knot
 
 
-def _polyline(waypoints: np.ndarray):
+def polyline(waypoints: np.ndarray):
     """``(W, s, u)``: waypoints without repeats (k, 3), arc length at each (k,), unit direction of each leg (k - 1, 3)."""
     d = np.diff(waypoints, axis=0)
     seg = np.linalg.norm(d, axis=1)
@@ -135,7 +137,7 @@ def guess_profile(planned) -> tuple[float, float]:
             GUESS_ACCEL_FRACTION * min(planned.max_horizontal_accel, planned.max_vertical_accel))
 
 
-def initial_guess(waypoints: np.ndarray, speed: float, accel: float, n: int) -> _Guess:
+def initial_guess(waypoints: np.ndarray, speed: float, accel: float, n: int) -> Guess:
     """The waypoints flown at ``speed`` with a trapezoidal speed profile, on ``n`` equal intervals.
 
     Speed ramps up from hover and down to hover at ``accel``; positions are on the polyline,
@@ -154,11 +156,11 @@ def initial_guess(waypoints: np.ndarray, speed: float, accel: float, n: int) -> 
 
     Returns
     -------
-    _Guess
+    Guess
         ``T`` (s); knot states ``p``, ``v``, ``a`` (N + 1, 3), jerks ``j`` (N, 3), zero; and
         ``tangent`` (N + 1, 3), the planned direction at each knot.
     """
-    W, s, u = _polyline(waypoints)
+    W, s, u = polyline(waypoints)
     L = float(s[-1])
     ramp = speed * speed / (2 * accel)
     if 2 * ramp > L:  # never reaches cruise speed: a triangle profile
@@ -179,14 +181,14 @@ def initial_guess(waypoints: np.ndarray, speed: float, accel: float, n: int) -> 
     a = ak[:, None] * tangent
     v[0] = v[-1] = 0.0
     a[0] = a[-1] = 0.0
-    return _Guess(T, p, v, a, np.zeros((n, 3)), tangent)
+    return Guess(T, p, v, a, np.zeros((n, 3)), tangent)
 
 
 # --------------------------------------------------------------------------- decision vector
 
 
 @dataclass(frozen=True, eq=False)
-class _Problem:
+class Problem:
     """A built NLP: the IPOPT solver, bounds on ``w`` and on ``g``, and its size."""
 
     solver: object
@@ -208,7 +210,7 @@ def _pack(T, p, v, a, j) -> np.ndarray:
     return np.concatenate([[T], X.ravel(), np.asarray(j).ravel()])
 
 
-def _unpack(w: np.ndarray, n: int):
+def unpack(w: np.ndarray, n: int):
     """``(T, p, v, a, j)`` of a decision vector: s, (N + 1, 3) knot states, (N, 3) jerks."""
     T = float(w[0])
     X = w[1:1 + NX * (n + 1)].reshape(n + 1, NX)
@@ -216,7 +218,7 @@ def _unpack(w: np.ndarray, n: int):
     return T, X[:, 0:3], X[:, 3:6], X[:, 6:9], j
 
 
-def _start_point(prob: _Problem, ref: _Guess, warm: Trajectory | None) -> np.ndarray:
+def start_point(prob: Problem, ref: Guess, warm: Trajectory | None) -> np.ndarray:
     """IPOPT's starting point: ``warm`` (a previous solution) resampled on ``prob``'s grid, else ``ref``; within bounds."""
     n = prob.n
     if warm is not None:
@@ -333,7 +335,7 @@ def _envelope_rows(rows: _Rows, k: _Knots, planned, caps: _Caps, lim, margins: M
     rows.add((cross * cross - yaw ** 2 * vh2 ** 2) / (yaw ** 2 * vs2 ** 2), -np.inf, 0.0)
 
 
-def _geometry_rows(rows: _Rows, k: _Knots, scenario, surrogate: TerrainSurrogate, ref: _Guess, margins: Margins,
+def _geometry_rows(rows: _Rows, k: _Knots, scenario, surrogate: TerrainSurrogate, ref: Guess, margins: Margins,
                    dense_geometry: bool) -> None:
     """Track length, ground clearance and threats (ceiling and map box are bounds, see :func:`_bounds`)."""
     import casadi as ca
@@ -446,7 +448,7 @@ def _outward(zone, xy: np.ndarray, c: np.ndarray, dist: np.ndarray, inside: np.n
     return n
 
 
-def _objective(k: _Knots, ref: _Guess):
+def _objective(k: _Knots, ref: Guess):
     """``T + W_JERK ∫|j|² dt + W_TRACK · tracking`` (see the module docstring), SX scalar, s."""
     import casadi as ca
 
@@ -460,7 +462,7 @@ def _objective(k: _Knots, ref: _Guess):
     return k.T + W_JERK * jerk + W_TRACK * track
 
 
-def _bounds(scenario, planned, caps: _Caps, surrogate: TerrainSurrogate, ref: _Guess, start, goal,
+def _bounds(scenario, planned, caps: _Caps, surrogate: TerrainSurrogate, ref: Guess, start, goal,
             margins: Margins) -> tuple[np.ndarray, np.ndarray]:
     """``(lbx, ubx)`` of the decision vector: map box, ceiling, speed, rates, length, hover at the ends, ``T``, jerk."""
     n = ref.p.shape[0] - 1
@@ -506,8 +508,8 @@ def _solver(w, J, rows: _Rows, ipopt_options: dict):
     return ca.nlpsol("smoother", "ipopt", {"x": w, "f": J, "g": ca.vertcat(*rows.g)}, opts)
 
 
-def _build(scenario, planned, surrogate: TerrainSurrogate, ref: _Guess, start, goal, margins: Margins, dt: float,
-           dense_geometry: bool, ipopt_options: dict) -> _Problem:
+def build(scenario, planned, surrogate: TerrainSurrogate, ref: Guess, start, goal, margins: Margins, dt: float,
+          dense_geometry: bool, ipopt_options: dict) -> Problem:
     """The NLP on ``ref``'s grid (``N = len(ref.j)``), within the ``planned`` envelope.
 
     Parameters
@@ -516,7 +518,7 @@ def _build(scenario, planned, surrogate: TerrainSurrogate, ref: _Guess, start, g
     planned : aircraft.Envelope
         :attr:`FlightLimits.planned <flightcheck.limits.FlightLimits.planned>`.
     surrogate : TerrainSurrogate
-    ref : _Guess
+    ref : Guess
         The initial guess: the grid, and the reference the tracking term pulls towards.
     start, goal : ndarray, shape (3,)
         Hover points, m.
@@ -539,7 +541,7 @@ def _build(scenario, planned, surrogate: TerrainSurrogate, ref: _Guess, start, g
     J = _objective(k, ref)
     lbx, ubx = _bounds(scenario, planned, caps, surrogate, ref, start, goal, margins)
     lbg, ubg = np.concatenate(rows.lbg), np.concatenate(rows.ubg)
-    return _Problem(_solver(k.w, J, rows, ipopt_options), lbx, ubx, lbg, ubg, n, lbx.size, lbg.size)
+    return Problem(_solver(k.w, J, rows, ipopt_options), lbx, ubx, lbg, ubg, n, lbx.size, lbg.size)
 
 
 # --------------------------------------------------------------------------- sampling

@@ -99,6 +99,12 @@ def source_digest() -> str:
     return _digest
 
 
+#: numba types of the arrays kernels read and do not write (C order), for their signatures.
+IN_1D = "Array(float64, 1, 'C', readonly=True)"
+IN_2D = "Array(float64, 2, 'C', readonly=True)"
+IN_INDEX = "Array(int64, 1, 'C', readonly=True)"
+
+
 def kernel(*signatures: str, leaf: bool = False, **options):
     """Mark a function as a numba kernel without importing numba.
 

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planner._jit_cache import call, kernel
+from planner._jit_cache import IN_1D, IN_2D, call, kernel
 from planner.terrain import bilinear as _bilinear
 from planner.zones import (
     ZONE_AGL,
@@ -744,12 +744,8 @@ def _buffers(m, k):
     )
 
 
-_IN_2D = "Array(float64, 2, 'C', readonly=True)"
-_IN_1D = "Array(float64, 1, 'C', readonly=True)"
-
-
-@kernel(f"void({_IN_2D}, {_IN_2D}, Array(float64, 3, 'C', readonly=True), float64, float64, float64, "
-        f"{_IN_2D}, {_IN_1D}, Array(uint8, 1, 'C', readonly=True), float64[::1], float64[::1], "
+@kernel(f"void({IN_2D}, {IN_2D}, Array(float64, 3, 'C', readonly=True), float64, float64, float64, "
+        f"{IN_2D}, {IN_1D}, Array(uint8, 1, 'C', readonly=True), float64[::1], float64[::1], "
         "float64[::1], float64[::1], float64[::1], float64[:, ::1], float64[:, ::1])")
 def _exact_kernel(P, elev, blockmax, ox, oy, cell, tc, tr, tcyl, seg_len, clear, clear_t, climb, turn, pen, pen_t):
     """:func:`_path_segments` with every quantity exact, for one path or track ``P (m, 3)``.

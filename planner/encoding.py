@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planner._jit_cache import compiled, kernel
+from planner._jit_cache import IN_2D, compiled, kernel
 from planner.errors import InputError
 from planner.scenario import ENCODINGS
 
@@ -100,10 +100,7 @@ class Spherical(Encoding):
         return np.stack([r, psi, phi], axis=-1).reshape(-1, self.n * 3)
 
 
-_IN2 = "Array(float64, 2, 'C', readonly=True)"
-
-
-@kernel(f"void({_IN2}, {_IN2}, {_IN2}, float64[:, :, ::1])")
+@kernel(f"void({IN_2D}, {IN_2D}, {IN_2D}, float64[:, :, ::1])")
 def line_waypoints(X, basis, base, W):
     """:class:`Line`'s waypoints ``W (pop, n, 3)`` of ``X (pop, 3 n)``, m.
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner._jit_cache import compiled, kernel
+from planner._jit_cache import IN_1D, IN_2D, IN_INDEX, compiled, kernel
 from planner.optimizers.base import Optimizer, register
 
 #: Initial step size in units of the box's side (the tutorial's ``σ0 = 0.3 (b - a)`` for a box).
@@ -106,8 +106,6 @@ class Params:
 # the operations, in the order, of the tutorial's formulas as written beside it, so the kernels
 # give the same bits run as Python (the tests call the wrappers below) as compiled.
 
-_IN2 = "Array(float64, 2, 'C', readonly=True)"
-_IN1 = "Array(float64, 1, 'C', readonly=True)"
 _OUT2 = "float64[:, ::1]"
 _OUT1 = "float64[::1]"
 
@@ -140,7 +138,7 @@ def _int_power(a, b):
     return r
 
 
-@kernel(f"void({_IN1}, float64, {_IN2}, {_IN1}, {_IN2}, {_OUT2}, {_OUT2}, {_OUT2})")
+@kernel(f"void({IN_1D}, float64, {IN_2D}, {IN_1D}, {IN_2D}, {_OUT2}, {_OUT2}, {_OUT2})")
 def _sample_kernel(m, sigma, B, D, z, M, x, u):
     """Points ``x_k = m + σ B D z_k`` (Eq. 38–40) into ``x``, mirrored into the unit box into ``u``.
 
@@ -160,7 +158,7 @@ def _sample_kernel(m, sigma, B, D, z, M, x, u):
             u[k, i] = _reflect(v)
 
 
-@kernel(f"void({_IN2}, Array(int64, 1, 'C', readonly=True), {_IN1}, float64, {_IN2}, {_IN1}, {_IN1}, int64, "
+@kernel(f"void({IN_2D}, {IN_INDEX}, {IN_1D}, float64, {IN_2D}, {IN_1D}, {IN_1D}, int64, "
         f"float64, float64, float64, {_OUT2}, {_OUT2}, {_OUT1}, {_OUT1}, {_OUT1})")
 def _recombine(u, order, m, sigma, C_inv_sqrt, p_sigma, weights, mu, mueff, c_m, c_sigma, y, white, y_w, m_new,
                p_sigma_new):
@@ -281,7 +279,7 @@ def _jacobi(C, Vt, A, T, w, tol):
         w[i] = A[i, i]
 
 
-@kernel(f"float64(float64, float64, {_IN2}, {_IN2}, {_IN1}, {_IN2}, {_IN1}, {_IN1}, {_IN1}, int64, "
+@kernel(f"float64(float64, float64, {IN_2D}, {IN_2D}, {IN_1D}, {IN_2D}, {IN_1D}, {IN_1D}, {IN_1D}, int64, "
         f"float64, float64, float64, float64, float64, float64, float64, "
         f"{_OUT2}, {_OUT1}, {_OUT2}, {_OUT1}, {_OUT1}, {_OUT2}, {_OUT2}, {_OUT2})")
 def _adapt(norm_p_sigma, sigma, y, white, y_w, C, p_c, f_sorted, weights, gen,

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from planner._jit_cache import compiled, kernel
+from planner._jit_cache import IN_1D, IN_2D, IN_INDEX, compiled, kernel
 from planner.optimizers.base import Optimizer, register
 
 # Equation numbers are those of Zhang et al. 2022 (Sensors 22:5232, Section 3.1), which restates
@@ -229,13 +229,7 @@ def clip_to(v, lower, upper):
     return v
 
 
-# Array types of the kernels' signatures: inputs read-only (a writable array passes too), outputs writable.
-_IN2 = "Array(float64, 2, 'C', readonly=True)"
-_IN1 = "Array(float64, 1, 'C', readonly=True)"
-_INDEX = "Array(int64, 1, 'C', readonly=True)"
-
-
-@kernel(f"int64({_IN2}, {_IN1}, float64, {_IN1}, {_IN1}, {_IN1}, float64[:, ::1], float64[::1], float64[::1], "
+@kernel(f"int64({IN_2D}, {IN_1D}, float64, {IN_1D}, {IN_1D}, {IN_1D}, float64[:, ::1], float64[::1], float64[::1], "
         "boolean[::1])")
 def _hawk_moves(X, draws, frac, target, lower, upper, trial, E, x_mean, dive):
     """Energies, mean and the clipped trials of the hawks with ``|E| < 1`` (Eq. 9, 10, 12, 13, 15–17, 20).
@@ -304,7 +298,7 @@ def _hawk_moves(X, draws, frac, target, lower, upper, trial, E, x_mean, dive):
     return n_explore
 
 
-@kernel(f"void({_IN2}, {_IN1}, {_IN2}, {_INDEX}, {_IN1}, {_IN1}, {_IN1}, {_IN1}, float64[:, ::1])")
+@kernel(f"void({IN_2D}, {IN_1D}, {IN_2D}, {IN_INDEX}, {IN_1D}, {IN_1D}, {IN_1D}, {IN_1D}, float64[:, ::1])")
 def _explore_trials(X, E, draws, picks, x_prey, x_mean, lower, upper, trial):
     """The clipped Eq. 11 moves of the hawks with ``|E| >= 1``, written into their rows of ``trial``.
 
@@ -367,7 +361,7 @@ def _levy_trials(trial: np.ndarray, z_idx: np.ndarray, lower: np.ndarray, upper:
     return Z
 
 
-@kernel(f"void({_IN2}, {_INDEX}, {_IN2}, {_IN2}, float64, {_IN2}, {_IN1}, {_IN1}, float64[:, ::1])")
+@kernel(f"void({IN_2D}, {IN_INDEX}, {IN_2D}, {IN_2D}, float64, {IN_2D}, {IN_1D}, {IN_1D}, float64[:, ::1])")
 def _levy_kernel(trial, z_idx, S, u, sigma, v_pow, lower, upper, Z):
     """``Z = clip(Y + S LF)`` per element (:func:`eq17_second_trial` of :func:`eq18_mantegna_step`)."""
     for h in range(z_idx.shape[0]):
@@ -377,7 +371,7 @@ def _levy_kernel(trial, z_idx, S, u, sigma, v_pow, lower, upper, Z):
             Z[h, d] = clip_to(z, lower[d], upper[d])
 
 
-@kernel(f"int64({_IN2}, {_IN1}, int64, {_INDEX}, Array(boolean, 1, 'C', readonly=True), float64[:, ::1], "
+@kernel(f"int64({IN_2D}, {IN_1D}, int64, {IN_INDEX}, Array(boolean, 1, 'C', readonly=True), float64[:, ::1], "
         "float64[::1], int64[::1])")
 def _accept(trial, values, k, rows, dive, X, fit, failed):
     """Apply evaluated trials to the population, in place; the rows whose trial was refused go to ``failed``.

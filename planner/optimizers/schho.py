@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 
-from planner._jit_cache import compiled, kernel
+from planner._jit_cache import IN_1D, IN_2D, compiled, kernel
 from planner.optimizers.base import register
-from planner.optimizers.hho import _IN1, _IN2, HHO, _accept, clip_to
+from planner.optimizers.hho import HHO, _accept, clip_to
 from planner.optimizers.sca import eq3_4_amplitude, sine_cosine_draws, sine_cosine_move, sine_cosine_step
 
 
@@ -83,7 +83,7 @@ def eq25_sca_step(X: np.ndarray, x_best: np.ndarray, r6: float, rng: np.random.G
     return sine_cosine_move(X, x_best, r6, rng, scale_low=SCALE_LOW, scale_high=SCALE_HIGH)
 
 
-@kernel(f"void({_IN2}, {_IN1}, float64, float64[:, ::1], float64[:, ::1], float64[:, ::1], {_IN1}, {_IN1}, "
+@kernel(f"void({IN_2D}, {IN_1D}, float64, float64[:, ::1], float64[:, ::1], float64[:, ::1], {IN_1D}, {IN_1D}, "
         "float64[:, ::1])")
 def _sca_trials(X, destination, amplitude, r7, r8, r9, lower, upper, out):
     """:func:`eq25_sca_step` on given draws followed by :meth:`Optimizer.clip`, element by element, into ``out``.

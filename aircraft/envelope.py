@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, replace
 from importlib import resources
+from pathlib import Path
 
 
 @dataclass(frozen=True)
@@ -62,8 +62,21 @@ class Envelope:
         return replace(self, max_speed=float(cruise_speed))
 
 
+#: Keys of an envelope file (``aircraft/envelopes/NAME.toml``); all but the last two are required.
+ENVELOPE_KEYS = ("name", "max_speed", "max_horizontal_accel", "max_vertical_accel", "max_tilt_deg", "max_climb_rate",
+                 "max_descent_rate", "max_yaw_rate_deg", "battery_wh", "battery_reserve", "max_saturation_s")
+
+
 def envelope(name: str = "quadx") -> Envelope:
-    """Load the envelope shipped for aircraft ``name`` (``aircraft/envelopes/NAME.toml``)."""
+    """Load the envelope shipped for aircraft ``name`` (``aircraft/envelopes/NAME.toml``).
+
+    Raises
+    ------
+    InputError
+        One line naming the file and the key: an unknown aircraft, a key missing or unknown, a
+        value that is not a positive finite number (a tilt in (0, 90) degrees, a reserve in
+        [0, 1)).
+    """
     from planner.errors import InputError
 
     ref = resources.files("aircraft").joinpath("envelopes", f"{name}.toml")
@@ -72,17 +85,37 @@ def envelope(name: str = "quadx") -> Envelope:
                          if p.name.endswith(".toml"))
         raise InputError(f"unknown aircraft '{name}'; expected one of {', '.join(shipped)} (an envelope file in "
                          f"aircraft/envelopes/)")
-    d = tomllib.loads(ref.read_text(encoding="utf-8"))
+    return read_envelope(str(ref))
+
+
+def read_envelope(path) -> Envelope:
+    """Read an envelope file (see :data:`ENVELOPE_KEYS`); errors as :func:`envelope`'s."""
+    from planner.errors import InputError
+    from planner.scenario import TomlReader, parse_toml
+
+    source = str(path)
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as exc:
+        raise InputError(f"{source}: cannot read the envelope file ({exc.strerror or exc})") from None
+    d = parse_toml(raw, source)
+    r = TomlReader(source)
+    r.closed(d, "", set(ENVELOPE_KEYS))
+
+    def positive(key: str, default=None) -> float:
+        return r.number(d, key, key, default=default, lo=0, lo_open=True)
+
     return Envelope(
-        name=d["name"],
-        max_speed=float(d["max_speed"]),
-        max_horizontal_accel=float(d["max_horizontal_accel"]),
-        max_vertical_accel=float(d["max_vertical_accel"]),
-        max_tilt=math.radians(d["max_tilt_deg"]),
-        max_climb_rate=float(d["max_climb_rate"]),
-        max_descent_rate=float(d["max_descent_rate"]),
-        max_yaw_rate=math.radians(d["max_yaw_rate_deg"]),
-        battery_wh=float(d["battery_wh"]),
-        battery_reserve=float(d.get("battery_reserve", Envelope.battery_reserve)),
-        max_saturation_s=float(d.get("max_saturation_s", Envelope.max_saturation_s)),
+        name=r.string(d, "name", "name"),
+        max_speed=positive("max_speed"),
+        max_horizontal_accel=positive("max_horizontal_accel"),
+        max_vertical_accel=positive("max_vertical_accel"),
+        max_tilt=math.radians(r.number(d, "max_tilt_deg", "max_tilt_deg", lo=0, hi=90, lo_open=True, hi_open=True)),
+        max_climb_rate=positive("max_climb_rate"),
+        max_descent_rate=positive("max_descent_rate"),
+        max_yaw_rate=math.radians(positive("max_yaw_rate_deg")),
+        battery_wh=positive("battery_wh"),
+        battery_reserve=r.number(d, "battery_reserve", "battery_reserve", default=Envelope.battery_reserve, lo=0,
+                                 hi=1, hi_open=True),
+        max_saturation_s=positive("max_saturation_s", Envelope.max_saturation_s),
     )

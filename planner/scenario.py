@@ -287,7 +287,7 @@ def builtin_descriptions() -> dict[str, str]:
 # --------------------------------------------------------------------------- reading
 
 
-class _Reader:
+class TomlReader:
     """Reads typed values out of nested TOML tables, each error naming file and key."""
 
     def __init__(self, source: str):
@@ -391,6 +391,21 @@ def _short(value, limit: int = 80) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+def parse_toml(raw: bytes, source: str) -> dict:
+    """The TOML document in ``raw`` (UTF-8, a byte-order mark allowed), or an InputError naming ``source``."""
+    try:
+        return tomllib.loads(raw.decode("utf-8-sig"))
+    except UnicodeDecodeError:
+        raise InputError(f"{source}: not a UTF-8 text file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{source}: TOML syntax error: {exc}") from None
+    except RecursionError:
+        raise InputError(f"{source}: TOML arrays or tables nested too deeply") from None
+    except ValueError:  # tomllib's own int() of an integer of more than 4300 digits
+        raise InputError(f"{source}: TOML integer of more than {sys.get_int_max_str_digits()} digits; expected a "
+                         f"number") from None
+
+
 def _from_file(path: Path, display: str, endpoints: bool = True) -> Scenario:
     source = display if display == str(path) else f"{display}.toml"
     from planner.files import read_limited
@@ -401,17 +416,7 @@ def _from_file(path: Path, display: str, endpoints: bool = True) -> Scenario:
         raise InputError(f"{source}: scenario file not found") from None
     except OSError as exc:
         raise InputError(f"{source}: cannot read scenario file ({exc.strerror or exc})") from None
-    try:
-        doc = tomllib.loads(raw.decode("utf-8-sig"))
-    except UnicodeDecodeError:
-        raise InputError(f"{source}: not a UTF-8 text file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{source}: TOML syntax error: {exc}") from None
-    except RecursionError:
-        raise InputError(f"{source}: TOML arrays or tables nested too deeply") from None
-    except ValueError:  # tomllib's own int() of an integer of more than 4300 digits
-        raise InputError(f"{source}: TOML integer of more than {sys.get_int_max_str_digits()} digits; expected a "
-                         f"number") from None
+    doc = parse_toml(raw, source)
     import dataclasses
     import hashlib
 
@@ -420,7 +425,7 @@ def _from_file(path: Path, display: str, endpoints: bool = True) -> Scenario:
 
 
 def _from_dict(doc: dict, source: str, base_dir: Path, endpoints: bool = True) -> Scenario:
-    r = _Reader(source)
+    r = TomlReader(source)
     r.closed(doc, "", {"name", "description", "geo", "terrain", "start", "goal", "threats", "zones", "limits", "cost",
                        "planning", "flight"})
     name = r.string(doc, "name", "name", default=Path(source).stem)
@@ -536,7 +541,7 @@ def _from_dict(doc: dict, source: str, base_dir: Path, endpoints: bool = True) -
     )
 
 
-def _read_geo(r: _Reader, t: dict) -> Frame | None:
+def _read_geo(r: TomlReader, t: dict) -> Frame | None:
     """The ``[geo]`` table: ``crs``, a projected CRS in metres, or ``origin``, the ``[lat, lon]`` (deg) of
     x = y = 0 in a local tangent plane (:meth:`Frame.local`); None without either."""
     r.closed(t, "[geo].", {"crs", "origin"})
@@ -552,7 +557,7 @@ def _read_geo(r: _Reader, t: dict) -> Frame | None:
     return Frame.of(r.string(t, "crs", "[geo].crs"), f"{r.source}: [geo].crs")
 
 
-def _read_point(r: _Reader, t: dict, table: str, xyz_key: str, frame: Frame | None, terrain: Terrain,
+def _read_point(r: TomlReader, t: dict, table: str, xyz_key: str, frame: Frame | None, terrain: Terrain,
                 on_map: bool = False) -> tuple[float, float, float]:
     """A point given as ``xyz_key = [x, y, z]`` (m) or ``lat_lon_alt = [lat, lon, alt]`` (deg, deg, m).
 
@@ -604,7 +609,7 @@ def _coverage(terrain: Terrain) -> str:
     return f"[terrain] covers x in [{x0:.1f}, {x1:.1f}], y in [{y0:.1f}, {y1:.1f}] m"
 
 
-def _read_terrain(r: _Reader, t: dict, base_dir: Path, frame: Frame | None = None) -> Terrain:
+def _read_terrain(r: TomlReader, t: dict, base_dir: Path, frame: Frame | None = None) -> Terrain:
     # a file is a grid: "type" only has to be said for synthetic peaks
     kind = r.choice(t, "type", "[terrain].type", ("peaks", "grid"), "grid" if "file" in t else None)
     if kind == "peaks":

@@ -357,7 +357,7 @@ def read_zones(reader, raw, base_dir: Path, frame=None) -> tuple[Zone, ...]:
 
     Parameters
     ----------
-    reader : planner.scenario._Reader
+    reader : planner.scenario.TomlReader
         Names the scenario file in errors.
     raw : object
         The document's ``zones`` value (a list of tables).

@@ -12,7 +12,7 @@ from planner import Scenario, constraints, plan
 from planner.constraints import CONSTRAINTS, KernelWorld, check, check_track, population_violations
 from planner.errors import InputError
 from planner.geo import Frame
-from planner.scenario import Limits, _Reader
+from planner.scenario import Limits, TomlReader
 from planner.terrain import Terrain
 from planner.zones import Zone, boundary_distance, margin, read_geojson, read_zones, zone_arrays
 from tests.independent import ZONE_SPACING, zone_inside_length, zone_samples_inside
@@ -481,7 +481,7 @@ def test_geojson_polygons_and_multipolygons_with_altitude_properties(tmp_path):
     np.testing.assert_allclose(zones[2].exterior[0], [700, 700], atol=1e-6)
 
     # through [[zones]] file = ..., relative to the scenario file, with a frame
-    r = _Reader("site.toml")
+    r = TomlReader("site.toml")
     got = read_zones(r, [{"file": "nofly.geojson", "floor": 5.0}], tmp_path, FRAME)
     assert len(got) == 4 and got[0].floor == 5.0 and got[1].floor == 30.0
     # and lat/lon pairs of a table, [lat, lon] in that order
@@ -531,7 +531,7 @@ def test_bad_geojson_is_a_one_line_error_naming_the_file(tmp_path, doc, expected
 
 def test_lat_lon_zones_without_a_frame_are_refused(tmp_path):
     with pytest.raises(InputError, match=r"site\.toml: \[\[zones\]\]\[0\]\.polygon is lat/lon, which needs") as e:
-        read_zones(_Reader("site.toml"), [{"polygon": [[47.0, 8.0], [47.1, 8.0], [47.1, 8.1]]}], tmp_path, None)
+        read_zones(TomlReader("site.toml"), [{"polygon": [[47.0, 8.0], [47.1, 8.0], [47.1, 8.1]]}], tmp_path, None)
     assert "\n" not in str(e.value)
 
 

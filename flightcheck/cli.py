@@ -792,7 +792,10 @@ def _algorithm_list(text: str | None) -> list[str] | None:
 
 
 def _cmd_functions(args) -> int:
-    return _functions_batch(args, _algorithm_list(args.algorithms))
+    from flightcheck.batch import PAPER_ALGORITHMS
+
+    algorithms = _algorithm_list(args.algorithms)
+    return _functions_batch(args, algorithms or (list(PAPER_ALGORITHMS) if args.preset == "paper" else None))
 
 
 def _functions_batch(args, algorithms) -> int:
@@ -834,7 +837,7 @@ def _print_files(files: dict) -> None:
 
 
 def _cmd_batch(args) -> int:
-    from flightcheck.batch import EQUAL_BUDGET, PAPER_CASES, Settings, run_batch
+    from flightcheck.batch import EQUAL_BUDGET, PAPER_ALGORITHMS, PAPER_CASES, Settings, run_batch
     from flightcheck.reporting.batch import claim_cells, md_table
 
     preset = args.preset == "paper"
@@ -842,7 +845,7 @@ def _cmd_batch(args) -> int:
     if not scenarios:
         raise InputError("batch: give at least one SCENARIO, or --preset paper")
     worker_wait = _worker_wait("batch", args)
-    algorithms = _algorithm_list(args.algorithms)
+    algorithms = _algorithm_list(args.algorithms) or (list(PAPER_ALGORITHMS) if preset else None)
     protocol = args.protocol or ("both" if preset else "paper")
     protocols = ["paper", "budget"] if protocol == "both" else [protocol]
     if args.max_nfev is not None and protocol == "paper":

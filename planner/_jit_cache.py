@@ -382,7 +382,7 @@ def warm_up(algorithm: str = "schho", progress=None, parallel: bool | None = Non
         both can compile beside the cost kernel).
     progress : callable, optional
         ``progress(text)`` is called once before compiling starts, when the kernels are not
-        cached yet (``"compiling numba kernels for schho (once per install)"``), so a command
+        cached yet (``"compiling numba kernels for planning with schho (once per install)"``), so a command
         can say why it pauses; not called when they are only loaded.
     parallel : bool, optional
         When compiling, compile the optimizers' kernels in a second Python process while this
@@ -402,7 +402,7 @@ def warm_up(algorithm: str = "schho", progress=None, parallel: bool | None = Non
     done = {name: kernels_cached(name) for name in names}
     cached = all(done.values())
     if not cached and progress is not None:
-        progress(f"compiling numba kernels for {algorithm} (once per install)")
+        progress(f"compiling numba kernels for planning with {algorithm} (once per install)")
     from planner import cost, optimizers
 
     classes = [optimizers.get(name) for name in names]  # an unknown name fails before any work

@@ -14,8 +14,8 @@ The package, one concept a module: :mod:`~flightcheck.batch.grid` (Settings and 
 """
 
 from flightcheck.batch.executor import default_workers, run_tasks
-from flightcheck.batch.grid import (EQUAL_BUDGET, PAPER_CASES, PROTOCOLS, STAGES, FunctionTask, PathTask, Settings,
-                                    function_grid, path_grid)
+from flightcheck.batch.grid import (EQUAL_BUDGET, PAPER_ALGORITHMS, PAPER_CASES, PROTOCOLS, STAGES, FunctionTask,
+                                    PathTask, Settings, function_grid, path_grid)
 from flightcheck.batch.records import (MEASURED_FIELDS, RECORD_FORMAT, FunctionRecord, RunRecord, record_from_dict,
                                        upgraded)
 from flightcheck.batch.run import BatchOutcome, run_batch, run_function_batch
@@ -25,7 +25,7 @@ from flightcheck.seeds import run_seed, stable_hash, wind_seeds
 
 __all__ = [
     "BatchOutcome", "EQUAL_BUDGET", "FunctionRecord", "FunctionTask", "HISTORY_POINTS", "MANIFEST_FILE",
-    "MEASURED_FIELDS", "PAPER_CASES", "PROTOCOLS", "PathTask", "RECORD_FORMAT", "RESULTS_FILE", "ResultStore",
+    "MEASURED_FIELDS", "PAPER_ALGORITHMS", "PAPER_CASES", "PROTOCOLS", "PathTask", "RECORD_FORMAT", "RESULTS_FILE", "ResultStore",
     "RunRecord", "STAGES", "Settings", "comparable", "default_workers", "function_grid", "path_grid",
     "record_from_dict", "run_batch", "run_function_batch", "run_seed", "run_tasks", "stable_hash", "subsample",
     "wind_seeds",

@@ -10,13 +10,15 @@ from flightcheck.limits import check_turbulence
 from flightcheck.seeds import check_seed
 from planner.errors import InputError, check_positive_int
 
-__all__ = ["EQUAL_BUDGET", "FunctionTask", "PAPER_CASES", "PROTOCOLS", "PathTask", "STAGES", "Settings",
+__all__ = ["EQUAL_BUDGET", "FunctionTask", "PAPER_ALGORITHMS", "PAPER_CASES", "PROTOCOLS", "PathTask", "STAGES", "Settings",
            "function_grid", "path_grid"]
 
 STAGES = ("plan", "smooth", "fly")
 PROTOCOLS = ("paper", "budget")
 #: The built-in cases of the paper's Section 4.2.
 PAPER_CASES = ("paper-case1", "paper-case2", "paper-case3", "paper-case4")
+#: The algorithms of ``--preset paper``: the paper's five and CMA-ES, whatever else is registered.
+PAPER_ALGORITHMS = ("schho", "hho", "pso", "sca", "woa", "cmaes")
 #: The equal-budget protocol's ``max_nfev``: SCHHO's median use at N = 30, T = 200 on the paper
 #: cases (13 728 over 120 runs, see docs/paper-experiment.md) rounded up to the thousand, so the
 #: budget protocol gives every baseline what SCHHO spends under the paper protocol.

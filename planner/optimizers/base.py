@@ -109,6 +109,8 @@ class Optimizer:
 
     #: Registry name; set by every subclass.
     name: ClassVar[str] = ""
+    #: Smallest ``pop_size`` the method works with (DE/rand/1 draws three others, so 4).
+    min_pop_size: ClassVar[int] = 1
     #: The :func:`planner._jit_cache.kernel` functions the optimizer runs compiled, so that
     #: :meth:`warm_up` can compile them for their declared signatures before the clock starts.
     kernels: ClassVar[tuple] = ()
@@ -383,15 +385,19 @@ def register(cls: type[Optimizer]) -> type[Optimizer]:
     Raises
     ------
     ValueError
-        When the name is empty or already registered.
+        When the name is empty, already registered, or a pipeline's (``"default"``).
     TypeError
         When ``cls`` is not an :class:`Optimizer` subclass.
     """
     if not (isinstance(cls, type) and issubclass(cls, Optimizer)):
         raise TypeError(f"register expects an Optimizer subclass, got {cls!r}")
+    from planner._jit_cache import PIPELINES
+
     key = cls.name
     if not key:
         raise ValueError(f"{cls.__qualname__} has no name")
+    if key in PIPELINES:
+        raise ValueError(f"optimizer name {key!r} is taken by a planning pipeline ({', '.join(PIPELINES[key])})")
     if key in _REGISTRY:
         raise ValueError(f"optimizer name {key!r} is already registered by {_REGISTRY[key].__qualname__}")
     _REGISTRY[key] = cls
@@ -502,6 +508,8 @@ def minimize(
         raise InputError(f"f must be callable, got {type(f).__name__}")
     lo, hi = _bounds(lower, upper)
     pop_size = check_positive_int("pop_size", pop_size)
+    if pop_size < cls.min_pop_size:
+        raise InputError(f"pop_size must be at least {cls.min_pop_size} for {algorithm}, got {pop_size}")
     iterations = check_positive_int("iterations", iterations, allow_none=True)
     max_nfev = check_positive_int("max_nfev", max_nfev, allow_none=True)
     if iterations is None and max_nfev is None:

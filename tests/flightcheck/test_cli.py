@@ -150,6 +150,39 @@ def test_unknown_builtin_exit_2(capsys):
     assert code == 2 and "paper-case1" in err
 
 
+@pytest.mark.parametrize("command", ["plan", "check"])
+def test_the_algorithm_help_names_every_registered_optimizer(capsys, command):
+    # the help is written out (building it would import the optimizers for every command)
+    from planner.optimizers import names
+
+    assert main([command, "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    said = text.split("one optimizer alone:")[1].split("--")[0]
+    missing = [n for n in names() if n not in said]
+    assert not missing, f"flightcheck {command} --help does not name {missing}: add them to the --algorithm help"
+
+
+def test_the_paper_preset_runs_the_paper_s_algorithms_whatever_else_is_registered(capsys, monkeypatch):
+    import flightcheck.batch
+    from planner.errors import InputError
+    from planner.optimizers import base
+
+    class Extra(base.Optimizer):
+        name = "extra"
+
+    monkeypatch.setitem(base._REGISTRY, "extra", Extra)
+    asked = {}
+
+    def stop(scenarios, algorithms=None, **kw):  # the grid only: the experiment itself takes hours
+        asked["algorithms"] = algorithms
+        raise InputError("stopped")
+
+    monkeypatch.setattr(flightcheck.batch, "run_batch", stop)
+    assert main(["batch", "--preset", "paper"]) == 2
+    assert asked["algorithms"] == ["schho", "hho", "pso", "sca", "woa", "cmaes"]
+    assert main(["batch", "paper-case1"]) == 2 and asked["algorithms"] is None  # without the preset: every one
+
+
 def test_console_script_runs_as_a_process(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "flightcheck", "plan", "nowhere.toml"], capture_output=True, text=True)
     assert proc.returncode == 2

@@ -70,6 +70,25 @@ def test_registry_collision_raises():
     assert get("pso") is not Duplicate
 
 
+def test_register_refuses_the_name_of_a_planning_pipeline():
+    class Default(Optimizer):
+        name = "default"
+
+    with pytest.raises(ValueError, match="taken by a planning pipeline"):
+        register(Default)
+    assert "default" not in names()
+
+
+@pytest.mark.parametrize("name", names())
+def test_every_optimizer_runs_at_its_smallest_population_and_refuses_less(name):
+    cls = get(name)
+    res = minimize(sphere, *box(3), algorithm=name, seed=1, pop_size=cls.min_pop_size, iterations=3)
+    assert np.isfinite(res.fun) and res.nfev >= 3 * cls.min_pop_size
+    if cls.min_pop_size > 1:
+        with pytest.raises(InputError, match=f"pop_size must be at least {cls.min_pop_size} for {name}"):
+            minimize(sphere, *box(3), algorithm=name, pop_size=cls.min_pop_size - 1, iterations=3)
+
+
 def test_register_rejects_non_optimizer():
     with pytest.raises(TypeError):
         register(object)  # type: ignore[arg-type]

@@ -213,10 +213,10 @@ def test_positive_roll_moves_right():
     assert abs(fdm["velocities/v-east-fps"] * FT) < 0.2
 
 
-@pytest.mark.parametrize("vz", [5.0, -3.0])  # the envelope's climb and descent rates
-def test_climb_and_descent_rates_are_reached(vz):
+@pytest.mark.parametrize("direction", ["climb", "descent"])
+def test_climb_and_descent_rates_are_reached(direction):
     env = aircraft.envelope("quadx")
-    assert vz in (env.max_climb_rate, -env.max_descent_rate)
+    vz = env.max_climb_rate if direction == "climb" else -env.max_descent_rate
     fdm = hovering(h_sl_m=200.0)
     loop = VerticalLoop(fdm, height(fdm), c0=quadx.HOVER_COLLECTIVE)
     rec = fly(fdm, 10.0, loop, record=("velocities/v-down-fps", quadx.COLLECTIVE_CMD), vz_ref=vz)

@@ -16,15 +16,14 @@ trajectory and flight are the same bits as before.
 from __future__ import annotations
 
 import hashlib
-import json
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tests.golden import golden, hint
+
 GOLDEN = Path(__file__).parent / "golden" / "redesign.json"
-REGEN = os.environ.get("FLIGHTCHECK_REGEN_GOLDEN") == "1"
 
 pytestmark = [pytest.mark.jsbsim, pytest.mark.casadi, pytest.mark.slow]
 
@@ -37,16 +36,10 @@ def digest(*arrays) -> str:
 
 
 def compare(key: str, value) -> None:
-    data = json.loads(GOLDEN.read_text()) if GOLDEN.exists() else {}
-    if REGEN:
-        data[key] = value
-        GOLDEN.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
-    if key not in data:
-        pytest.fail(f"no golden entry {key!r} in {GOLDEN}")
-    want = data[key]
+    want = golden(GOLDEN, key, value, indent=1)
     if isinstance(value, dict) and "metrics" in value:  # metrics added since were not recorded
         value = {**value, "metrics": {k: value["metrics"].get(k) for k in want["metrics"]}}
-    assert value == want, key
+    assert value == want, f"{key} {hint(GOLDEN)}"
 
 
 def _check_entry(case: str, seed: int) -> dict:
@@ -74,7 +67,7 @@ def test_check_is_unchanged(case, seed):
 
 
 def test_gusty_fly_is_unchanged():
-    from flightcheck import fly, smooth
+    from flightcheck import smooth
     from planner import Scenario, plan
 
     sc = Scenario.load("paper-case2")

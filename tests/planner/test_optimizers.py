@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -12,10 +10,10 @@ import pytest
 from planner import optimizers
 from planner.errors import InputError
 from planner.optimizers import OptimizeResult, Optimizer, Status, get, minimize, names, register
+from tests.golden import golden as stored_golden
 
 ALGORITHMS = names()
 GOLDEN = Path(__file__).parent / "golden" / "optimizers.json"
-REGEN = os.environ.get("FLIGHTCHECK_REGEN_GOLDEN") == "1"
 
 
 class Recorder:
@@ -44,15 +42,7 @@ def box(d, lo=-100.0, hi=100.0):
 
 
 def golden(key: str, value: float) -> float:
-    """The stored golden value for ``key``; with FLIGHTCHECK_REGEN_GOLDEN=1, store ``value`` first."""
-    data = json.loads(GOLDEN.read_text()) if GOLDEN.exists() else {}
-    if REGEN:
-        data[key] = value
-        GOLDEN.parent.mkdir(parents=True, exist_ok=True)
-        GOLDEN.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
-    if key not in data:
-        pytest.fail(f"no golden value {key!r} in {GOLDEN}; run with FLIGHTCHECK_REGEN_GOLDEN=1")
-    return data[key]
+    return stored_golden(GOLDEN, key, value)
 
 
 # ---------------------------------------------------------------- registry

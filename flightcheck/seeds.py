@@ -7,12 +7,12 @@ come from the two children it spawns, so they never share bits with the planner 
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 
 import numpy as np
 
 from planner.errors import InputError
+from planner.seeding import stable_hash
 
 __all__ = ["RunSeeds", "check_seed", "run_seed", "seed_doc", "stable_hash", "wind_seeds"]
 
@@ -43,14 +43,6 @@ class RunSeeds:
         """The seeds of ``flightcheck check --seed SEED``: the planner on ``seed``, wind and gusts its children."""
         wind, gusts = np.random.SeedSequence(check_seed(seed)).spawn(2)
         return cls(int(seed), wind, gusts)
-
-
-def stable_hash(text: str) -> int:
-    """A 64-bit integer from ``text`` that is the same in every process and on every machine.
-
-    Python's ``hash()`` of a string is salted per process, so it cannot seed anything.
-    """
-    return int.from_bytes(hashlib.blake2b(text.encode("utf-8"), digest_size=8).digest(), "little")
 
 
 def check_seed(seed, what: str = "seed") -> int:

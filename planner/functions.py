@@ -14,6 +14,7 @@ import numpy as np
 
 from planner.errors import InputError, check_positive_int
 from planner.files import atomic_write_text
+from planner.seeding import stable_hash
 
 # --------------------------------------------------------------- functions
 # Each takes X of shape (..., n) (normally (pop, n)) and returns shape (...) (normally (pop,)).
@@ -207,9 +208,7 @@ def study_algorithm_number(algorithm: str) -> int:
     """The number of ``algorithm`` in a study run's entropy: its place in :data:`STUDY_ALGORITHMS`, else a stable hash."""
     if algorithm in STUDY_ALGORITHMS:
         return STUDY_ALGORITHMS.index(algorithm)
-    import hashlib
-
-    return int.from_bytes(hashlib.blake2b(algorithm.encode("utf-8"), digest_size=8).digest(), "little")
+    return stable_hash(algorithm)
 
 
 def study_entropy(seed: int, function_index: int, n: int, algorithm: str, run: int) -> list[int]:

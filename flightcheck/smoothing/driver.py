@@ -137,6 +137,10 @@ def _solve(setup: _Setup, n: int, margins: Margins, dense_geometry: bool, remain
                   report, T)
 
 
+#: Violations a repair meets with the finer knot grid alone (every repair refines it): no margin of theirs.
+REPAIRED_BY_KNOTS = ("min_segment", "max_length")
+
+
 def _repair_margins(m: Margins, report, scenario=None, points: np.ndarray | None = None) -> tuple[Margins, bool]:
     """Larger margins for what failed, and whether every point must be constrained (threats, zones, ground).
 
@@ -178,6 +182,9 @@ def _repair_margins(m: Margins, report, scenario=None, points: np.ndarray | None
             changes["turn"] = m.turn * 0.8
         elif kind == "max_climb":
             changes["climb"] = m.climb * 0.85
+        elif kind not in REPAIRED_BY_KNOTS:
+            raise ValueError(f"the smoother has no repair for a {kind!r} violation: give it a margin in "
+                             f"_repair_margins, or list it in REPAIRED_BY_KNOTS")
     return replace(m, **changes), dense_geometry
 
 

@@ -7,6 +7,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from planner.constraints import CONSTRAINTS
+
 from flightcheck.limits import TRACKING_HEADROOM, FlightLimits
 from flightcheck.plan_file import read_plan
 from flightcheck.smoothing import Margins, SmoothStatus, initial_guess, smooth, terrain_surrogate
@@ -226,6 +228,21 @@ def test_a_violation_between_knots_is_repaired_and_the_result_says_so():
 
 @casadi
 @pytest.mark.slow
+@pytest.mark.parametrize("kind", CONSTRAINTS)
+def test_every_constraint_a_check_can_report_has_a_repair(kind):
+    # a constraint added to planner.constraints fails here until the smoother knows how to repair it
+    from types import SimpleNamespace
+
+    from flightcheck.smoothing.driver import REPAIRED_BY_KNOTS, _repair_margins
+    from flightcheck.smoothing.results import Margins
+
+    report = SimpleNamespace(violations=[SimpleNamespace(constraint=kind, amount=1.0)])
+    repaired, _ = _repair_margins(Margins(), report)
+    assert (repaired != Margins()) or kind in REPAIRED_BY_KNOTS
+    with pytest.raises(ValueError, match="no repair for a 'new_rule' violation"):
+        _repair_margins(Margins(), SimpleNamespace(violations=[SimpleNamespace(constraint="new_rule", amount=1.0)]))
+
+
 def test_waypoints_through_a_threat_that_cannot_be_avoided_give_a_failure_status():
     # a cylinder covers the whole width of a narrow map between start and goal
     sc = world([Threat((500.0, 100.0, 0.0), 150.0, 1.0, "cylinder")], start=(100.0, 100.0, 40.0),

@@ -257,3 +257,19 @@ def test_stronger_turbulence_moves_a_hovering_vehicle_more(tmp_path, monkeypatch
         spread[level] = float(np.sqrt(np.mean(f.tracking_error**2)))
     assert spread["none"] < 0.05
     assert spread["none"] < spread["light"] < spread["severe"]
+
+
+def test_the_outer_loop_s_tilt_cap_is_the_flight_control_system_s():
+    # two owners by necessity (Python's cascade, JSBSim's XML): a change to one must reach the other
+    import xml.etree.ElementTree as ET
+
+    import aircraft
+    from flightcheck.control import Gains
+
+    fcs = ET.parse(aircraft.root_dir() / "systems" / "quadx_fcs.xml").getroot()
+    for name in ("fcs/quadx/roll-cmd-lim-rad", "fcs/quadx/pitch-cmd-lim-rad"):
+        clip = next(e for e in fcs.iter("pure_gain") if e.get("name") == name).find("clipto")
+        assert float(clip.findtext("max")) == pytest.approx(Gains().max_tilt, abs=1e-4), name
+        assert float(clip.findtext("min")) == pytest.approx(-Gains().max_tilt, abs=1e-4), name
+    # the follower may tilt past the envelope by FollowerMargins.extra_tilt, up to that cap
+    assert aircraft.envelope("quadx").max_tilt + FollowerMargins().extra_tilt <= Gains().max_tilt + 1e-12

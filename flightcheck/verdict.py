@@ -62,7 +62,7 @@ class Limit:
     ----------
     constraint : str
     limit : float
-        In ``unit``; a floor (clearance, distance outside a threat or zone) or a ceiling (the rest).
+        In ``unit``; a floor (see ``floor``) or a ceiling.
     worst : float or None
         The worst value the flight reached, in ``unit`` (None when not measured).
     margin : float or None
@@ -72,6 +72,9 @@ class Limit:
         When and where the worst value was reached.
     position : tuple of 3 floats or None
         Where, ``(x, y, z)`` in m (None for a whole-flight quantity such as the energy).
+    floor : bool
+        True when ``worst`` must stay at or above ``limit`` (the clearance, the distance outside a
+        threat or a zone), False when at or below it.
     """
 
     constraint: str
@@ -81,11 +84,13 @@ class Limit:
     unit: str
     where: str = ""
     position: tuple | None = None
+    floor: bool = False
 
     def to_dict(self) -> dict:
         return {"constraint": self.constraint, "limit": _finite(self.limit), "worst": _finite(self.worst),
                 "margin": _finite(self.margin), "unit": self.unit, "where": self.where,
-                "position": None if self.position is None else [float(c) for c in self.position]}
+                "position": None if self.position is None else [float(c) for c in self.position],
+                "bound": "floor" if self.floor else "ceiling"}
 
 
 def _finite(x):
@@ -368,17 +373,18 @@ def flight_limits_table(scenario, flight: Flight, report: CheckReport, envelope:
         return _at(p, i) if 0 <= i < len(t) else None
 
     rows = [Limit("clearance", lim.min_clearance, report.min_clearance, report.min_clearance - lim.min_clearance, "m",
-                  f"at {format_point(report.min_clearance_position)}", report.min_clearance_position)]
+                  f"at {format_point(report.min_clearance_position)}", report.min_clearance_position, floor=True)]
     for k, th in enumerate(scenario.threats):
         # the margin exactly along the track, as the metrics give it; the closest sample says when
         i = int(np.argmin(th.distance(p)))
         margin = report.threat_margins[k]
-        rows.append(Limit(f"threat T{k}", 0.0, margin, margin, "m", f"{th.describe()}; closest {when(i)}", at(i)))
+        rows.append(Limit(f"threat T{k}", 0.0, margin, margin, "m", f"{th.describe()}; closest {when(i)}", at(i),
+                          floor=True))
     for k, zone in enumerate(getattr(scenario, "zones", ())):
         worst, i, where = _zone_margin_along(zone, p, scenario.terrain, report.zone_lengths[k] > TOLERANCE)
         said = when(i) if where is None else f"t = {t[i] + where[3] * (t[i + 1] - t[i]):.1f} s at {format_point(where)}"
         rows.append(Limit(f"zone Z{k}", 0.0, worst, worst, "m", f"{zone.describe()}; closest {said}",
-                          at(i) if where is None else where[:3]))
+                          at(i) if where is None else where[:3], floor=True))
     i = int(np.argmax(p[:, 2]))
     rows.append(Limit("ceiling", lim.ceiling, float(p[i, 2]), lim.ceiling - float(p[i, 2]), "m", when(i), at(i)))
     for kind, limit, reached, index, where in (

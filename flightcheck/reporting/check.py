@@ -508,19 +508,8 @@ def _distance(p: np.ndarray) -> np.ndarray:
 
 
 def _bound(row) -> str:
-    """``≥`` for a floor (the worst value must stay above the limit), ``≤`` for a ceiling.
-
-    Read from how the margin was taken; a row at its limit exactly (or unmeasured) says
-    nothing that way, and then the floors are the ones the verdict keeps the track above.
-    """
-    if row.worst is not None and row.margin is not None and abs(row.worst - row.limit) > 1e-9:
-        return "≥" if math.isclose(row.margin, row.worst - row.limit, rel_tol=1e-9, abs_tol=1e-9) else "≤"
-    return "≥" if row.constraint.split()[0] in _FLOORS else "≤"
-
-
-#: Rows whose limit is a floor: the clearance, and the distance outside each threat (``threat T0``)
-#: and each no-fly zone (``zone Z1``), both floors at 0 m.
-_FLOORS = ("clearance", "threat", "zone")
+    """``≥`` for a floor (the worst value must stay at or above the limit), ``≤`` for a ceiling."""
+    return "≥" if row.floor else "≤"
 
 
 def _num(x) -> str:

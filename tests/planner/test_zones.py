@@ -572,6 +572,9 @@ def test_a_flight_through_a_zone_is_a_zone_violation_with_a_limits_row():
     assert rows["zone Z0"].margin == pytest.approx(-50.0, abs=1.5)  # 50 m inside its sides mid-way (samples 2 m apart)
     assert rows["zone Z1"].margin == pytest.approx(200.0, abs=1.0)
     assert "'aside'" in rows["zone Z1"].where
+    # the distance outside a zone is a floor, at its limit exactly too, and the document says so
+    assert rows["zone Z0"].floor and rows["zone Z1"].floor and rows["clearance"].floor and not rows["ceiling"].floor
+    assert rows["zone Z0"].to_dict()["bound"] == "floor" and rows["ceiling"].to_dict()["bound"] == "ceiling"
     assert v.metrics["zone_inside_m"] == pytest.approx(100.0) == v.report.zone_inside
 
 
@@ -580,9 +583,7 @@ def test_the_check_page_shows_zone_rows_as_floors_on_the_distance_outside():
     from flightcheck.verdict import Limit
 
     assert "distance outside the zone" in _MEASURES["zone"]
-    for d in (-50.0, 0.0, 200.0):  # inside, on the boundary (the sign then comes from the name), outside
-        assert _bound(Limit("zone Z0", 0.0, d, d, "m")) == "≥"
-        assert _bound(Limit("threat T0", 0.0, d, d, "m")) == "≥"
+    assert _bound(Limit("zone Z0", 0.0, 0.0, 0.0, "m", floor=True)) == "≥"
     assert _bound(Limit("ceiling", 200.0, 150.0, 50.0, "m")) == "≤"
 
 

@@ -284,6 +284,27 @@ def _load_scenario(source, *, endpoints: bool = True):
     return scenario
 
 
+#: Room an endpoint leaves to the clearance floor and the ceiling, m, below which a flight is warned of:
+#: the vehicle hovers there, and the hover holds its height to some centimetres, not exactly.
+ENDPOINT_ROOM = 1.0
+
+
+def _note_endpoints_at_limits(scenario) -> None:
+    lim = scenario.limits
+    for name, p in (("start", scenario.start), ("goal", scenario.goal)):
+        if p is None:
+            continue
+        above_floor = p[2] - float(scenario.terrain.height_at(p[0], p[1])) - lim.min_clearance
+        if above_floor < ENDPOINT_ROOM:
+            print(f"{scenario.name}: note: the {name} is {above_floor:.2f} m above the {lim.min_clearance:g} m "
+                  f"clearance floor: the flight hovers there, and a sag of a millimetre fails the verdict; put it "
+                  f"a few metres higher", file=sys.stderr)
+        if lim.ceiling - p[2] < ENDPOINT_ROOM:
+            print(f"{scenario.name}: note: the {name} is {lim.ceiling - p[2]:.2f} m below the {lim.ceiling:g} m "
+                  f"ceiling: the flight hovers there, and a rise of a millimetre fails the verdict; put it a few "
+                  f"metres lower", file=sys.stderr)
+
+
 def _note_off_map(scenario) -> None:
     for item in scenario.off_map():
         print(f"{scenario.name}: note: {item} lies wholly outside the map, so nothing here can meet it "
@@ -605,6 +626,7 @@ def _cmd_check(args) -> int:
     _check_weather(args, None)
     scenario = _load_scenario(args.scenario)
     _note_off_map(scenario)
+    _note_endpoints_at_limits(scenario)
     check_algorithm(args.algorithm)
     _warm_up(scenario, args.algorithm)
     result = check_scenario(scenario, algorithm=args.algorithm, seed=args.seed, wind=args.wind, turbulence=args.turbulence,
@@ -733,6 +755,7 @@ def _cmd_fly(args) -> int:
     from flightcheck.trajectory import Trajectory, check_flight_time
 
     scenario = _load_scenario(args.scenario)
+    _note_endpoints_at_limits(scenario)
     trajectory = check_flight_time(Trajectory.read(args.trajectory), args.trajectory)
     offset = math.dist(trajectory.p[0], scenario.start)  # no overflow warning for a point at 1e308
     if offset > START_TOLERANCE:

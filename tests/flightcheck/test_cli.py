@@ -183,6 +183,23 @@ def test_the_paper_preset_runs_the_paper_s_algorithms_whatever_else_is_registere
     assert main(["batch", "paper-case1"]) == 2 and asked["algorithms"] is None  # without the preset: every one
 
 
+def test_an_endpoint_on_the_clearance_floor_is_pointed_out_before_the_flight(capsys, tmp_path, monkeypatch):
+    # a hover on the floor sags below it by a fraction of a millimetre: the verdict is right, the user is told why
+    import flightcheck.pipeline
+    from planner.errors import InputError
+
+    def stop(*args, **kw):
+        raise InputError("stopped")
+
+    monkeypatch.setattr(flightcheck.pipeline, "check_scenario", stop)
+    on_floor = write(tmp_path, WORLD.replace("[100.0, 100.0, 50.0]", "[100.0, 100.0, 20.0]"))
+    code, _, err = run(capsys, "check", str(on_floor), "--output-dir", str(tmp_path / "o"))
+    assert code == 2 and "note: the start is 0.00 m above the 20 m clearance floor" in err, err
+    assert "the goal" not in err
+    code, _, err = run(capsys, "check", str(write(tmp_path, WORLD, "ok.toml")), "--output-dir", str(tmp_path / "o"))
+    assert code == 2 and "note" not in err
+
+
 def test_console_script_runs_as_a_process(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "flightcheck", "plan", "nowhere.toml"], capture_output=True, text=True)
     assert proc.returncode == 2

@@ -20,7 +20,7 @@ def linear_inertia(frac: float, w_start: float = W_START, w_end: float = W_END) 
 
 
 def eq1_velocity(V: np.ndarray, X: np.ndarray, P: np.ndarray, g: np.ndarray, w: float,
-                 vmax: np.ndarray, rng: np.random.Generator,
+                 vmax: np.ndarray, r1: np.ndarray, r2: np.ndarray,
                  c1: float = C1, c2: float = C2) -> np.ndarray:
     """Velocity update ``w v + c1 r1 (p - x) + c2 r2 (g - x)``, clamped to ``±vmax``.
 
@@ -37,15 +37,14 @@ def eq1_velocity(V: np.ndarray, X: np.ndarray, P: np.ndarray, g: np.ndarray, w: 
         Inertia weight.
     vmax : numpy.ndarray, shape (D,)
         Velocity clamp per dimension.
-    rng : numpy.random.Generator
+    r1, r2 : numpy.ndarray, shape (N, D)
+        Draws of U(0, 1).
     c1, c2 : float
 
     Returns
     -------
     numpy.ndarray, shape (N, D)
     """
-    r1 = rng.random(X.shape)
-    r2 = rng.random(X.shape)
     V = w * V + c1 * r1 * (P - X) + c2 * r2 * (g - X)
     return np.clip(V, -vmax, vmax)
 
@@ -86,8 +85,9 @@ class PSO(Optimizer):
 
     def iterate(self, t: int, frac: float) -> None:
         """One PSO iteration."""
-        self.V = eq1_velocity(self.V, self.X, self.P, self.best_x, linear_inertia(frac),
-                              self.vmax, self.rng)
+        r1 = self.rng.random(self.X.shape)
+        r2 = self.rng.random(self.X.shape)
+        self.V = eq1_velocity(self.V, self.X, self.P, self.best_x, linear_inertia(frac), self.vmax, r1, r2)
         values = self.move_all(self.clip(eq2_position(self.X, self.V)))
         better = values < self.P_fit
         self.P[better] = self.X[better]

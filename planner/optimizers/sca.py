@@ -10,14 +10,12 @@ from planner._jit_cache import compiled, kernel
 from planner.optimizers.base import Optimizer, register
 
 
-def sine_cosine_move(X: np.ndarray, destination: np.ndarray, amplitude: float,
-                     rng: np.random.Generator, scale_low: float = 0.0,
-                     scale_high: float = 2.0) -> np.ndarray:
+def sine_cosine_move(X: np.ndarray, destination: np.ndarray, amplitude: float, r2: np.ndarray, r3: np.ndarray,
+                     r4: np.ndarray) -> np.ndarray:
     """The sine-cosine position update shared by SCA and SCHHO.
 
     ``x + A sin(r2) |r3 P - x|`` where ``r4 < 0.5``, ``x + A cos(r2) |r3 P - x|``
-    otherwise; ``r2 ~ U(0, 2π)``, ``r3 ~ U(scale_low, scale_high)``,
-    ``r4 ~ U(0, 1)`` drawn per agent and dimension.
+    otherwise, on draws per agent and dimension (:func:`sine_cosine_draws`).
 
     Parameters
     ----------
@@ -27,9 +25,8 @@ def sine_cosine_move(X: np.ndarray, destination: np.ndarray, amplitude: float,
         Destination point ``P`` (best so far).
     amplitude : float
         ``A`` (``r1`` in Mirjalili 2016, ``r6`` in Zhang et al. 2022).
-    rng : numpy.random.Generator
-    scale_low, scale_high : float
-        Range of the random weight ``r3`` on the destination.
+    r2, r3, r4 : numpy.ndarray, shape (N, D)
+        The phase, the random weight on the destination and the sine-or-cosine switch.
 
     Returns
     -------
@@ -38,7 +35,7 @@ def sine_cosine_move(X: np.ndarray, destination: np.ndarray, amplitude: float,
     """
     X = np.ascontiguousarray(X, dtype=np.float64)  # the kernel's one signature; no copy for the optimizers' arrays
     destination = np.ascontiguousarray(destination, dtype=np.float64)
-    r2, r3, r4 = sine_cosine_draws(rng, X.shape, scale_low, scale_high)
+    r2, r3, r4 = (np.ascontiguousarray(r, dtype=np.float64) for r in (r2, r3, r4))
     out = np.empty_like(X)
     compiled(_sine_cosine_kernel)(X, destination, amplitude, r2, r3, r4, out)
     return out
@@ -83,9 +80,9 @@ def eq3_4_amplitude(frac: float, a: float = 2.0) -> float:
     return a - frac * a
 
 
-def eq3_3_update(X: np.ndarray, destination: np.ndarray, r1: float,
-                 rng: np.random.Generator) -> np.ndarray:
-    """SCA position update (Mirjalili 2016, Eq. 3.3), ``r3 ~ U(0, 2)``.
+def eq3_3_update(X: np.ndarray, destination: np.ndarray, r1: float, r2: np.ndarray, r3: np.ndarray,
+                 r4: np.ndarray) -> np.ndarray:
+    """SCA position update (Mirjalili 2016, Eq. 3.3).
 
     Parameters
     ----------
@@ -93,14 +90,15 @@ def eq3_3_update(X: np.ndarray, destination: np.ndarray, r1: float,
     destination : numpy.ndarray, shape (D,)
     r1 : float
         Amplitude of Eq. 3.4.
-    rng : numpy.random.Generator
+    r2, r3, r4 : numpy.ndarray, shape (N, D)
+        ``r2 ~ U(0, 2π)``, ``r3 ~ U(0, 2)``, ``r4 ~ U(0, 1)`` (:func:`sine_cosine_draws`).
 
     Returns
     -------
     numpy.ndarray, shape (N, D)
         Not yet clipped.
     """
-    return sine_cosine_move(X, destination, r1, rng, scale_low=0.0, scale_high=2.0)
+    return sine_cosine_move(X, destination, r1, r2, r3, r4)
 
 
 @register
@@ -125,5 +123,6 @@ class SCA(Optimizer):
 
     def iterate(self, t: int, frac: float) -> None:
         """One SCA iteration."""
-        trial = self.clip(eq3_3_update(self.X, self.best_x, eq3_4_amplitude(frac), self.rng))
+        r2, r3, r4 = sine_cosine_draws(self.rng, self.X.shape, 0.0, 2.0)
+        trial = self.clip(eq3_3_update(self.X, self.best_x, eq3_4_amplitude(frac), r2, r3, r4))
         self.move_all(trial)

@@ -12,7 +12,7 @@ from planner.optimizers.hho import HHO, _accept, clip_to
 from planner.optimizers.sca import eq3_4_amplitude, sine_cosine_draws, sine_cosine_move, sine_cosine_step
 
 
-def eq22_cauchy_mutation(x_best: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def eq22_cauchy_mutation(x_best: np.ndarray, cauchy: np.ndarray) -> np.ndarray:
     """Cauchy mutation of the prey ``X'_best = X_best + X_best ∘ C``, ``C ~ Cauchy(0, 1)^D`` (Eq. 22).
 
     Multiplicative, so it scales the prey about the origin of the decision space.
@@ -20,14 +20,15 @@ def eq22_cauchy_mutation(x_best: np.ndarray, rng: np.random.Generator) -> np.nda
     Parameters
     ----------
     x_best : numpy.ndarray, shape (D,)
-    rng : numpy.random.Generator
+    cauchy : numpy.ndarray, shape (D,)
+        ``C``, draws of the standard Cauchy distribution.
 
     Returns
     -------
     numpy.ndarray, shape (D,)
         Not yet clipped.
     """
-    return x_best + x_best * rng.standard_cauchy(x_best.shape)
+    return x_best + x_best * cauchy
 
 
 def eq23_weight(frac: float) -> float:
@@ -60,7 +61,8 @@ def eq27_sca_amplitude(frac: float, a: float = 2.0) -> float:
 SCALE_LOW, SCALE_HIGH = -2.0, 2.0
 
 
-def eq25_sca_step(X: np.ndarray, x_best: np.ndarray, r6: float, rng: np.random.Generator) -> np.ndarray:
+def eq25_sca_step(X: np.ndarray, x_best: np.ndarray, r6: float, r7: np.ndarray, r8: np.ndarray,
+                  r9: np.ndarray) -> np.ndarray:
     """Sine-cosine step towards the best (Eq. 25, 26).
 
     ``x + r6 sin(r7) |r8 x_best - x|`` if ``r9 < 0.5`` else with ``cos``;
@@ -73,14 +75,16 @@ def eq25_sca_step(X: np.ndarray, x_best: np.ndarray, r6: float, rng: np.random.G
     x_best : numpy.ndarray, shape (D,)
     r6 : float
         Amplitude of Eq. 27.
-    rng : numpy.random.Generator
+    r7, r8, r9 : numpy.ndarray, shape (N, D)
+        Draws as :func:`~planner.optimizers.sca.sine_cosine_draws` with ``r8`` over
+        ``[SCALE_LOW, SCALE_HIGH]``.
 
     Returns
     -------
     numpy.ndarray, shape (N, D)
         Not yet clipped.
     """
-    return sine_cosine_move(X, x_best, r6, rng, scale_low=SCALE_LOW, scale_high=SCALE_HIGH)
+    return sine_cosine_move(X, x_best, r6, r7, r8, r9)
 
 
 @kernel(f"void({IN_2D}, {IN_1D}, float64, float64[:, ::1], float64[:, ::1], float64[:, ::1], {IN_1D}, {IN_1D}, "
@@ -141,7 +145,7 @@ class SCHHO(HHO):
         explored = self.hawks_step(frac)
         rng = self.rng
         if explored:
-            trial = self.clip(eq22_cauchy_mutation(self.best_x, rng)[None, :])
+            trial = self.clip(eq22_cauchy_mutation(self.best_x, rng.standard_cauchy(self.best_x.shape))[None, :])
             self.evaluate(trial)  # the best-so-far record keeps it only if better
         # eq25_sca_step's draws, then its move and the clip compiled in one loop
         X = self.X

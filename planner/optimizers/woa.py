@@ -10,23 +10,22 @@ from planner.optimizers.base import Optimizer, register
 B = 1.0
 
 
-def eq2_3_coefficients(a: float, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+def eq2_3_coefficients(a: float, r_a: np.ndarray, r_c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Coefficients ``A = 2 a r - a`` and ``C = 2 r`` per whale (Eq. 2.3, 2.4).
 
     Parameters
     ----------
     a : float
         Decreases linearly from 2 to 0 over the run.
-    rng : numpy.random.Generator
-    n : int
-        Number of whales.
+    r_a, r_c : numpy.ndarray, shape (n,)
+        Draws of U(0, 1), one per whale: the ``r`` of ``A`` and of ``C``.
 
     Returns
     -------
     A, C : numpy.ndarray, shape (n,)
     """
-    A = 2.0 * a * rng.random(n) - a
-    C = 2.0 * rng.random(n)
+    A = 2.0 * a * r_a - a
+    C = 2.0 * r_c
     return A, C
 
 
@@ -96,7 +95,8 @@ class WOA(Optimizer):
         X = self.X
         N = X.shape[0]
         a = 2.0 - 2.0 * frac
-        A, C = eq2_3_coefficients(a, rng, N)
+        r_a = rng.random(N)
+        A, C = eq2_3_coefficients(a, r_a, rng.random(N))
         p = rng.random(N)
         l = rng.uniform(-1.0, 1.0, N)
         random_leader = X[rng.integers(0, N, N)]

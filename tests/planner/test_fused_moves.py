@@ -8,7 +8,7 @@ from planner.optimizers.hho import (_explore_trials, _hawk_moves, _levy_trials, 
                                     eq10_initial_energy, eq11_explore, eq12_mean_position, eq13_soft_besiege,
                                     eq15_jump_strength, eq16_hard_besiege, eq17_levy_jump, eq17_soft_dive,
                                     eq20_hard_dive)
-from planner.optimizers.sca import sine_cosine_move
+from planner.optimizers.sca import sine_cosine_draws, sine_cosine_move
 
 
 def _box(rng, D):
@@ -95,8 +95,10 @@ def test_sine_cosine_matches_array_form(low, high):
     r4 = draw.random(X.shape)
     wave = np.where(r4 < 0.5, np.sin(r2), np.cos(r2))
     expected = X + 0.7 * wave * np.abs(r3 * dest - X)
-    got = sine_cosine_move(X, dest, 0.7, np.random.default_rng(11), scale_low=low, scale_high=high)
+    got = sine_cosine_move(X, dest, 0.7, r2, r3, r4)
     assert np.array_equal(got, expected)
+    drawn = sine_cosine_draws(np.random.default_rng(11), X.shape, low, high)  # in the order above
+    assert all(np.array_equal(a, b) for a, b in zip(drawn, (r2, r3, r4)))
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -108,9 +110,9 @@ def test_schhos_compiled_sine_cosine_trials_match_eq25(seed):
     lower, upper, X = _population(rng, N, D)
     best = X[3].copy()
     amplitude = eq27_sca_amplitude(float(rng.random()))
-    expected = _clip(eq25_sca_step(X, best, amplitude, np.random.default_rng(21)), lower, upper)
     draw = np.random.default_rng(21)  # the draws SCHHO.iterate takes, in its order
     r7, r8, r9 = draw.uniform(0.0, 2.0 * np.pi, X.shape), draw.uniform(-2.0, 2.0, X.shape), draw.random(X.shape)
+    expected = _clip(eq25_sca_step(X, best, amplitude, r7, r8, r9), lower, upper)
     out = np.empty_like(X)
     compiled(_sca_trials)(X, best, amplitude, r7, r8, r9, lower, upper, out)
     assert np.array_equal(out, expected)

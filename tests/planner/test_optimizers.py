@@ -272,6 +272,8 @@ def test_evaluations_per_iteration():
     for a in ALGORITHMS:
         res = minimize(sphere, *box(5), algorithm=a, seed=0, pop_size=N, iterations=T)
         per[a] = np.diff(res.history_nfev)
+    stated = {"pso", "sca", "woa", "hho", "schho", "cmaes"}
+    assert set(per) == stated, f"say here how many evaluations an iteration of {sorted(set(per) - stated)} takes"
     for a in ("pso", "sca", "woa"):
         assert np.all(per[a] == N)
     assert np.all((per["hho"] >= N) & (per["hho"] <= 2 * N))

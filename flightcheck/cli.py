@@ -163,7 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
     _weather_options(vf)
 
     ex = sub.add_parser("export", help="write a plan.json's path as a ground-station mission, GeoJSON or KML")
-    ex.add_argument("scenario", help="a scenario with a geo frame (a georeferenced DEM or [geo].crs)")
+    ex.add_argument("scenario", help="a scenario with a geo frame (a georeferenced DEM, [geo].crs or [geo].origin)")
     ex.add_argument("plan", type=_path, help="plan.json (from `flightcheck plan` or `check`)")
     ex.add_argument("--format", choices=EXPORT_FORMATS, required=True,
                     help="qgc: QGroundControl .plan with the scenario's zones as geofence; waypoints: Mission "
@@ -612,11 +612,11 @@ def _cmd_plan(args) -> int:
     print(
         f"{scenario.name}: {res.algorithm} seed {res.seed} ({res.encoding} encoding): {verdict}, cost {res.cost:.4f}, "
         f"length {res.length:.1f} m, min clearance {res.report.min_clearance:.1f} m, "
-        f"{res.nfev} evaluations in {res.nit} iterations, {res.time:.2f} s"
+        f"{res.nfev} evaluations in {res.nit} iterations, {res.time:.2f} s", flush=True  # before data to stdout
     )
     if args.output is not None:
         write_plan(args.output, scenario, res)
-        print(f"wrote {args.output}")
+        _say_wrote(args.output)
     return _exit_status(res.feasible, res.violations)
 
 
@@ -673,7 +673,7 @@ def _cmd_export(args) -> int:
 
     scenario = _load_scenario(args.scenario, endpoints=False)
     if scenario.frame is None:
-        raise InputError(f"{scenario.source}: export needs a geo frame (a georeferenced DEM or [geo].crs) to turn x/y "
+        raise InputError(f"{scenario.source}: export needs a geo frame (a georeferenced DEM, [geo].crs or [geo].origin) to turn x/y "
                          f"into latitude and longitude")
     if args.format == "kml" and args.altitude != "amsl":
         raise InputError(f"export: --format kml writes absolute altitudes (altitudeMode absolute); --altitude "
@@ -708,6 +708,13 @@ def _cmd_export(args) -> int:
     print(f"{scenario.name}: {subject.description}: {'feasible' if verdict.feasible else 'INFEASIBLE'}"
           + ("" if verdict.feasible else f" ({verdict.first_reason()})"))
     return _exit_status(verdict.feasible, verdict.violations)
+
+
+def _say_wrote(path, note: str = "") -> None:
+    """``wrote PATH``: on standard error when the file was standard output itself, so the data stays clean."""
+    from planner.files import written_in_place
+
+    print(f"wrote {path}{note}", file=sys.stderr if written_in_place(path) else sys.stdout, flush=True)
 
 
 def _print_check_summary(scenario, result) -> None:
@@ -766,13 +773,13 @@ def _cmd_fly(args) -> int:
     flown = fly_stage(scenario, trajectory, FlightLimits.of(scenario), wind=args.wind, turbulence=args.turbulence,
                       rng=RunSeeds.of_check(args.seed).gusts)
     flight, verdict = flown.output, flown.verdict
-    if args.output is not None:
-        flight.write_csv(args.output)
-        print(f"wrote {args.output}")
     m = verdict.metrics
     print(f"{scenario.name}: {flight.end.value} after {flight.duration:.1f} s (simulated in {flight.wall_time:.2f} s); "
           f"min clearance {m['min_clearance_m']:.1f} m, cross-track error max {m['cross_track_error_max_m']:.2f} m; "
-          f"verdict: {'FEASIBLE' if verdict.feasible else 'INFEASIBLE'}")
+          f"verdict: {'FEASIBLE' if verdict.feasible else 'INFEASIBLE'}", flush=True)
+    if args.output is not None:
+        flight.write_csv(args.output)
+        _say_wrote(args.output)
     return _exit_status(verdict.feasible, verdict.violations)
 
 
@@ -785,13 +792,14 @@ def _cmd_smooth(args) -> int:
     waypoints = read_plan(args.plan, scenario)
     res = smooth(scenario, waypoints, limits=FlightLimits.of(scenario), dt=args.dt, max_repairs=args.max_repairs)
     print(f"{scenario.name}: {res.message}; {res.n_knots} knots, {res.n_variables} variables, {res.n_constraints} "
-          f"constraints, {res.iterations} IPOPT iterations, solve {res.solve_time:.2f} s, total {res.total_time:.2f} s")
+          f"constraints, {res.iterations} IPOPT iterations, solve {res.solve_time:.2f} s, total {res.total_time:.2f} s",
+          flush=True)
     if args.output is not None and res.trajectory is not None:
         if args.output.suffix.lower() == ".json":
             res.trajectory.to_json(args.output)
         else:
             res.trajectory.write_csv(args.output)
-        print(f"wrote {args.output}" + ("" if res.feasible else " (infeasible: for inspection, not for flight)"))
+        _say_wrote(args.output, "" if res.feasible else " (infeasible: for inspection, not for flight)")
     if not res.feasible:
         reason = _reason(res.report.violations[0]) if res.report is not None and res.report.violations else res.message
         print(f"flightcheck: infeasible: {reason}", file=sys.stderr)

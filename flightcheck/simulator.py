@@ -35,7 +35,7 @@ def geodetic(lat0_deg: float, lon0_deg: float, east: float, north: float) -> tup
 def start_latlon(scenario, x: float, y: float) -> tuple[float, float]:
     """Latitude and longitude (deg, WGS 84) of the scenario point ``(x, y)``, m, where JSBSim starts.
 
-    In the scenario's geo frame when it has one (a georeferenced DEM or ``[geo].crs``), by
+    In the scenario's geo frame when it has one (a georeferenced DEM, ``[geo].crs`` or ``[geo].origin``), by
     PROJ: the true place. Otherwise ``x``, ``y`` are metres east and north of
     ``[flight].geodetic_origin`` (:func:`geodetic`).
     """

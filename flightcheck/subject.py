@@ -223,7 +223,7 @@ def mission_subject(path: Path, suffix: str, scenario) -> Subject:
     frame = scenario.frame
     if frame is None and suffix != ".csv":
         raise InputError(f"{path}: a {suffix} file gives latitudes and longitudes, and {scenario.source} has no geo "
-                         f"frame; give it a georeferenced DEM or a [geo].crs")
+                         f"frame; give it a georeferenced DEM, a [geo].crs or a [geo].origin")
     if suffix in (".ulg", ".csv"):
         times, points = missions.read_track(path, frame)
         what = "PX4 log" if suffix == ".ulg" else "flown track"

@@ -590,7 +590,7 @@ def _read_point(r: TomlReader, t: dict, table: str, xyz_key: str, frame: Frame |
         key = f"{table}.lat_lon_alt"
         lat, lon, z = r.vector(t, "lat_lon_alt", key, 3)
         if frame is None:
-            raise InputError(f"{r.source}: {key} needs a geo frame: a georeferenced DEM or [geo].crs")
+            raise InputError(f"{r.source}: {key} needs a geo frame: a georeferenced DEM, [geo].crs or [geo].origin")
         x, y = frame.point_xy(lat, lon, f"{r.source}: {key}")
         where = f"({lat:g}, {lon:g}), at x, y = ({x:.1f}, {y:.1f}) m,"
         if on_map and not bool(terrain.contains(x, y)):

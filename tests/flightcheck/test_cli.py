@@ -200,6 +200,15 @@ def test_an_endpoint_on_the_clearance_floor_is_pointed_out_before_the_flight(cap
     assert code == 2 and "note" not in err
 
 
+def test_a_plan_written_to_standard_output_is_the_summary_then_the_json_alone(capfd):
+    code = main(["plan", "paper-case1", "--iterations", "5", "--output", "/dev/stdout"])
+    out, err = capfd.readouterr()
+    summary, _, data = out.partition("\n")
+    assert code in (0, 1) and summary.startswith("paper-case1: default seed 1")
+    assert json.loads(data)["algorithm"] == "default"  # nothing after the document
+    assert "wrote /dev/stdout" in err
+
+
 def test_console_script_runs_as_a_process(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "flightcheck", "plan", "nowhere.toml"], capture_output=True, text=True)
     assert proc.returncode == 2

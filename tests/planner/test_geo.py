@@ -250,7 +250,7 @@ def test_a_scenario_without_georeferencing_has_no_frame():
 def test_lat_lon_without_a_frame_is_an_error_naming_the_key(tmp_path):
     peaks = 'type = "peaks"\nsize = [1000.0, 1000.0]\nresolution = 10.0'
     msg = error_of(site(tmp_path, terrain=peaks, goal="position = [900.0, 900.0, 50.0]"))
-    assert msg.endswith("/site.toml: [start].lat_lon_alt needs a geo frame: a georeferenced DEM or [geo].crs")
+    assert msg.endswith("/site.toml: [start].lat_lon_alt needs a geo frame: a georeferenced DEM, [geo].crs or [geo].origin")
     threats = '\n[[threats]]\nlat_lon_alt = [47.0, 8.0, 0.0]\nradius = 50.0\n'
     msg = error_of(site(tmp_path, terrain=peaks, start="position = [100.0, 100.0, 50.0]",
                         goal="position = [900.0, 900.0, 50.0]", threats=threats))

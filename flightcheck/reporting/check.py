@@ -232,9 +232,14 @@ def profile_figure(scenario, tracks: dict[str, np.ndarray]):
     dense = _densify(main, 2.0)
     ground = scenario.terrain.height(dense[:, 0], dense[:, 1])
     s = _distance(dense)
-    bottom = float(np.nanmin(ground)) - 10.0
-    highest = max(float(np.nanmax(ground)) + scenario.limits.min_clearance,
-                  float(max(np.nanmax(p[:, 2]) for p in tracks.values())))
+    flown = [float(np.nanmax(p[:, 2])) for p in tracks.values()]
+    on_map = ground[np.isfinite(ground)]
+    if on_map.size:
+        bottom = float(on_map.min()) - 10.0
+        highest = max(float(on_map.max()) + scenario.limits.min_clearance, *flown)
+    else:  # the track is wholly off the map: no terrain under it to draw
+        bottom = float(min(np.nanmin(p[:, 2]) for p in tracks.values())) - 10.0
+        highest = max(flown)
     ceiling = scenario.limits.ceiling
     ceiling_in_view = ceiling <= highest + CEILING_IN_VIEW * (highest - bottom)
     top = max(ceiling, highest) + 15.0 if ceiling_in_view else highest + 0.12 * (highest - bottom)

@@ -557,3 +557,12 @@ def test_a_scenario_and_its_zone_file_saved_with_a_byte_order_mark_load_as_witho
     marked = Scenario.load(tmp_path / "jacksboro.toml")
     assert marked.name == site.name and len(marked.zones) == len(site.zones)
     assert np.array_equal(marked.zones[0].exterior, site.zones[0].exterior)
+
+
+def test_a_track_wholly_off_the_map_is_a_verdict_with_its_report(tmp_path, capsys):
+    # no terrain under any of it: the profile is drawn against the track alone, not a crash
+    track = tmp_path / "far.csv"
+    track.write_text("t,x,y,z\n0,5000,5000,50\n10,5100,5000,50\n")
+    code, _, err = run(["verify", "paper-case1", track, "--no-fly", "--output-dir", tmp_path / "o"], capsys)
+    assert code == 1 and "map: at t = 10.0 s" in err and "internal error" not in err
+    assert (tmp_path / "o" / "report.html").read_text().count("data:image/png") >= 2  # the map and the profile

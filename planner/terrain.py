@@ -511,7 +511,21 @@ def _resample_georeferenced(paths: list[Path], cell_size, fill_nodata, frame, he
     kind = "SRTM" if all(p.suffix.lower() == ".hgt" for p in paths) else "GeoTIFF"
     if len(paths) > 1:
         kind = f"mosaic of {len(paths)} {kind} tiles"
-    terrain = _to_frame(z, transform, crs, frame, cell_size, name, kind, unit if factor != 1.0 else None)
+    if not (crs.is_geographic or crs.is_projected):
+        raise InputError(f"{name}: its CRS ({_one_line(crs.name)}) is not a geographic or projected one (a local "
+                         f"engineering grid?): give the DEM in a CRS on the Earth, or without a CRS as x/y metres "
+                         f"(.npy or an untagged GeoTIFF)")
+    from pyproj.exceptions import ProjError
+    from rasterio._err import CPLE_BaseError  # GDAL's own errors, which rasterio raises as they are
+
+    try:
+        terrain = _to_frame(z, transform, crs, frame, cell_size, name, kind, unit if factor != 1.0 else None)
+    except ProjError as exc:
+        raise InputError(f"{name}: its CRS ({_one_line(crs.name)}) cannot be transformed to the frame's "
+                         f"({_one_line(exc)}); is it a CRS on the Earth?") from None
+    except CPLE_BaseError as exc:
+        raise InputError(f"{name}: GDAL cannot resample it onto the frame's grid ({_one_line(exc)}); is it a "
+                         f"raster on the Earth, within one hemisphere of longitude?") from None
     return replace(terrain, filled=filled, fill_height=fill_nodata) if filled else terrain
 
 

@@ -113,7 +113,9 @@ def map_window(scenario, tracks: dict[str, np.ndarray]) -> tuple[float, float, f
     side = max(hi - lo)
     mid = 0.5 * (lo + hi)
     lo, hi = np.minimum(lo, mid - 0.35 * side), np.maximum(hi, mid + 0.35 * side)
-    return (max(lo[0], full[0]), min(hi[0], full[1]), max(lo[1], full[2]), min(hi[1], full[3]))
+    window = (max(lo[0], full[0]), min(hi[0], full[1]), max(lo[1], full[2]), min(hi[1], full[3]))
+    # tracks beside the map, not over it: nothing of the map to zoom to
+    return window if window[0] < window[1] and window[2] < window[3] else full
 
 
 def map_figure(scenario, tracks: dict[str, np.ndarray]):

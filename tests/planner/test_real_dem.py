@@ -524,3 +524,22 @@ def test_filled_voids_are_counted_and_said_in_the_grid_statement(tmp_path):
     whole = write_tif(tmp_path / "whole.tif", relief(*np.mgrid[0:40, 0:50][::-1]), "EPSG:32616",
                       from_origin(730_000.0, 4_070_000.0, 30.0, 30.0))
     assert load_dem(whole, fill_nodata=900.0).filled == 0 and "void" not in load_dem(whole).grid_statement()
+
+
+@pytest.mark.parametrize("crs, transform, frame, needle", [
+    # Mars: PROJ has no way from it to the Earth
+    ("+proj=longlat +a=3396190 +b=3376200 +no_defs", from_origin(-84.2, 36.6, 0.001, 0.001), None,
+     "cannot be transformed to the frame's"),
+    # a local engineering grid, as a tile list (a single untagged-like file reads as x/y metres)
+    ('LOCAL_CS["arbitrary",UNIT["metre",1],AXIS["X",EAST],AXIS["Y",NORTH]]', from_origin(0.0, 1000.0, 30.0, 30.0),
+     None, "is not a geographic or projected one"),
+    # half a degree past the antimeridian, onto Web Mercator: GDAL finds no pixel to warp
+    ("EPSG:4326", from_origin(-180.5, -80.5, 1 / 1200, 1 / 1200), "EPSG:3857", "GDAL cannot resample it"),
+])
+def test_a_dem_whose_crs_leads_nowhere_on_the_earth_is_one_line_naming_it(tmp_path, crs, transform, frame, needle):
+    a = write_tif(tmp_path / "a.tif", np.full((41, 41), 300.0, np.float32), crs, transform)
+    paths = [a] if "LOCAL_CS" not in crs else [a, write_tif(tmp_path / "b.tif", np.full((41, 41), 300.0, np.float32),
+                                                            crs, transform @ rasterio.Affine.translation(41, 0))]
+    with pytest.raises(InputError, match="a.tif") as info:
+        load_dem(paths if len(paths) > 1 else a, frame=None if frame is None else Frame.of(frame))
+    assert needle in str(info.value) and "\n" not in str(info.value)

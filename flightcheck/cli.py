@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import math
 import os
 import re
@@ -422,6 +423,11 @@ def _main(argv: list[str] | None) -> int:
     except SystemExit as exc:  # --help
         return exc.code if isinstance(exc.code, int) else EXIT_INTERNAL
     except Exception as exc:  # a bug, not a verdict: never exit 1 for it
+        if isinstance(exc, OSError) and exc.errno in _PATH_ERRNOS:  # a path given that names no file at all
+            name = str(exc.filename) if exc.filename is not None else "a path given"
+            shown = name if len(name) <= 80 else name[:77] + "..."
+            print(f"flightcheck: error: {_one_line(shown)}: {exc.strerror}", file=sys.stderr)
+            return EXIT_BAD_INPUT
         if _interrupted(exc):
             print("flightcheck: interrupted", file=sys.stderr)
             return 130
@@ -432,6 +438,10 @@ def _main(argv: list[str] | None) -> int:
         hint = "the traceback is above" if debug else "run with --debug for the traceback"
         print(f"flightcheck: internal error: {type(exc).__name__}: {_one_line(str(exc))} ({hint})", file=sys.stderr)
         return EXIT_INTERNAL
+
+
+#: Errors of a path as written (too long a name, a loop of links) rather than of the files behind it.
+_PATH_ERRNOS = (errno.ENAMETOOLONG, errno.ELOOP)
 
 
 def _interrupted(exc: BaseException) -> bool:

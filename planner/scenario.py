@@ -661,7 +661,11 @@ def _read_terrain(r: TomlReader, t: dict, base_dir: Path, frame: Frame | None = 
     fill = r.number(t, "fill_nodata", "[terrain].fill_nodata") if "fill_nodata" in t else None
     unit = r.choice(t, "height_unit", "[terrain].height_unit", HEIGHT_UNIT_NAMES, None) if "height_unit" in t else None
     for file, path in zip(files, paths):
-        if not path.is_file():
+        try:
+            found = path.is_file()
+        except OSError as exc:  # a name too long for the file system
+            raise r.fail("[terrain].file", f"cannot name a file ({exc.strerror})", file) from None
+        if not found:
             raise InputError(f"{r.source}: [terrain].file '{file}' not found (looked in {path.parent})")
     try:
         return load_dem(paths if isinstance(raw, list) else paths[0], cell_size=cell, origin=origin, fill_nodata=fill,

@@ -496,8 +496,10 @@ def read_geojson(path: Path, frame, source: str, defaults: dict | None = None) -
         text = read_limited(path, "zone file").decode("utf-8-sig")
     except FileNotFoundError:
         raise InputError(f"{source}: file not found (looked in {Path(path).parent})") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, ValueError) as exc:  # ValueError: a NUL in the name
         raise InputError(f"{source}: cannot read the file ({getattr(exc, 'strerror', None) or exc})") from None
+    except InputError as exc:  # too large: said of the file, and here of the scenario's key too
+        raise InputError(f"{source}: {exc}") from None
     doc = parse_json(text, source, "GeoJSON document")
     if not isinstance(doc, dict):
         raise InputError(f"{source}: expected a GeoJSON object (FeatureCollection, Feature or Polygon)")

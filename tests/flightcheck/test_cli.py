@@ -209,6 +209,22 @@ def test_a_plan_written_to_standard_output_is_the_summary_then_the_json_alone(ca
     assert "wrote /dev/stdout" in err
 
 
+def test_a_path_no_file_system_can_hold_is_bad_input_in_one_line(capsys, tmp_path):
+    long = "x" * 300
+    for argv in (["plan", "paper-case1", "--iterations", "2", "--output", str(tmp_path / f"{long}.json")],
+                 ["check", "paper-case1", "--output-dir", str(tmp_path / long)],
+                 ["verify", "paper-case1", str(tmp_path / f"{long}.csv"), "--no-fly", "--output-dir", str(tmp_path)]):
+        code, _, err = run(capsys, *argv)
+        assert code == 2 and err.count("\n") == 1 and "File name too long" in err, (argv[0], err)
+    dem = write(tmp_path, WORLD.replace('type = "peaks"\nsize = [1000.0, 1000.0]\nresolution = 10.0',
+                                        f'file = "{long}.npy"\ncell_size = 10.0'))
+    code, _, err = run(capsys, "plan", str(dem))
+    assert code == 2 and "[terrain].file cannot name a file (File name too long)" in err
+    zone = write(tmp_path, WORLD + '\n[[zones]]\nfile = "z\\u0000.geojson"\n', "z.toml")
+    code, _, err = run(capsys, "plan", str(zone))
+    assert code == 2 and "[[zones]][0].file" in err and "embedded null byte" in err and err.count("\n") == 1
+
+
 def test_console_script_runs_as_a_process(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "flightcheck", "plan", "nowhere.toml"], capture_output=True, text=True)
     assert proc.returncode == 2

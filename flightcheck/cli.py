@@ -390,6 +390,10 @@ def main(argv: list[str] | None = None) -> int:
     # the command line draws figures into files only: a desktop's MPLBACKEND (or a mistyped one) is not for it
     backend = os.environ.get("MPLBACKEND")
     os.environ["MPLBACKEND"] = "agg"
+    # a file name that is not UTF-8 (Linux names are bytes) is printed escaped, as Python's stderr does
+    for stream in (sys.stdout, sys.stderr):
+        if hasattr(stream, "reconfigure"):
+            stream.reconfigure(errors="backslashreplace")
     try:
         return _main(argv)
     finally:

@@ -105,8 +105,13 @@ def _replace(target: Path, data: bytes) -> None:
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
-    """:func:`atomic_write_bytes` of ``text`` as UTF-8."""
-    return atomic_write_bytes(path, text.encode("utf-8"))
+    """:func:`atomic_write_bytes` of ``text`` as UTF-8.
+
+    A file name that is not UTF-8 (Linux allows any bytes) reaches Python as lone surrogates,
+    which UTF-8 cannot hold: they are written as Python's escapes (``\\udce9`` for the byte 0xe9),
+    so a report naming such a file is written, and says which bytes the name had.
+    """
+    return atomic_write_bytes(path, text.encode("utf-8", errors="backslashreplace"))
 
 
 def json_safe(obj):

@@ -566,3 +566,13 @@ def test_a_track_wholly_off_the_map_is_a_verdict_with_its_report(tmp_path, capsy
     code, _, err = run(["verify", "paper-case1", track, "--no-fly", "--output-dir", tmp_path / "o"], capsys)
     assert code == 1 and "map: at t = 10.0 s" in err and "internal error" not in err
     assert (tmp_path / "o" / "report.html").read_text().count("data:image/png") >= 2  # the map and the profile
+
+
+def test_a_subject_whose_name_is_not_utf8_is_judged_and_reported(tmp_path, capsys):
+    import os
+
+    name = os.fsdecode(b"caf\xe9.csv")  # Linux names are bytes: this one is Latin-1
+    (tmp_path / name).write_text("t,x,y,z\n0,100,500,60\n10,150,500,60\n")
+    code, _, err = run(["verify", "paper-case1", tmp_path / name, "--no-fly", "--output-dir", tmp_path / "o"], capsys)
+    assert code in (0, 1) and "internal error" not in err, err
+    assert "caf\\udce9.csv" in (tmp_path / "o" / "report.html").read_text(encoding="utf-8")

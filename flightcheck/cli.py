@@ -708,16 +708,30 @@ def _cmd_export(args) -> int:
     given = {"qgc": mission, "waypoints": mission, "geojson": {"altitude": args.altitude}, "kml": {}}[args.format]
     options, left_out = missions.mission_options(scenario, waypoints, args.format, **given)
     note_fence_left_out(left_out, args.output.name)
-    written = missions.write_path(args.output, waypoints, scenario.frame, scenario.terrain, fmt=args.format, **options)
+    # written where flightcheck reads it back first: a file it would itself refuse (a point on the
+    # map's edge that the format's rounding puts off it) reaches neither the output nor a ground station
+    import dataclasses
+    import tempfile
+
+    from planner.files import atomic_write_bytes
+
+    with tempfile.TemporaryDirectory(prefix="flightcheck-export-") as folder:
+        draft = missions.write_path(Path(folder) / "mission", waypoints, scenario.frame, scenario.terrain,
+                                    fmt=args.format, **options)
+        if args.format in ("qgc", "waypoints", "geojson"):
+            # a mission is judged as read back, as `verify --no-fly` reads it: an RTL adds the way home
+            suffix = {"qgc": ".plan", "waypoints": ".waypoints"}.get(args.format, ".geojson")
+            try:
+                subject = mission_subject(draft, suffix, scenario)
+            except InputError as exc:
+                raise InputError(f"{args.plan}: its waypoints do not make a {args.format} mission that reads back, "
+                                 f"so nothing was written: {str(exc).replace(str(draft), args.output.name)}") from None
+            subject = dataclasses.replace(subject, source=str(args.output))
+        else:  # KML is written for people to look at; nothing reads it back
+            subject = Subject("path", str(args.plan), f"plan.json, {len(waypoints)} waypoints", waypoints)
+        # written either way (the ground station may want to see it), but the exit status tells
+        written = atomic_write_bytes(args.output, draft.read_bytes())
     print(f"wrote {written} ({args.format}, {len(waypoints)} points, altitudes {args.altitude})")
-    # written either way (the ground station may want to see it), but the exit status tells; a
-    # mission is judged as read back, as `verify --no-fly` reads it: an RTL adds the way home
-    if args.format in ("qgc", "waypoints", "geojson"):
-        # by the format written, not the file's name: Mission Planner users save .txt
-        subject = mission_subject(Path(written), {"qgc": ".plan", "waypoints": ".waypoints"}.get(args.format, ".geojson"),
-                                  scenario)
-    else:  # KML is written for people to look at; nothing reads it back
-        subject = Subject("path", str(args.plan), f"plan.json, {len(waypoints)} waypoints", waypoints)
     verdict = verify_subject(scenario, subject, fly=False).verdict
     print(f"{scenario.name}: {subject.description}: {'feasible' if verdict.feasible else 'INFEASIBLE'}"
           + ("" if verdict.feasible else f" ({verdict.first_reason()})"))

@@ -576,3 +576,18 @@ def test_a_subject_whose_name_is_not_utf8_is_judged_and_reported(tmp_path, capsy
     code, _, err = run(["verify", "paper-case1", tmp_path / name, "--no-fly", "--output-dir", tmp_path / "o"], capsys)
     assert code in (0, 1) and "internal error" not in err, err
     assert "caf\\udce9.csv" in (tmp_path / "o" / "report.html").read_text(encoding="utf-8")
+
+
+@pytest.mark.parametrize("fmt", ["qgc", "waypoints"])
+def test_an_export_that_would_not_read_back_writes_nothing_and_names_the_plan(tmp_path, capsys, site, fmt):
+    P = load_subject(MISSION, site).points
+    (tmp_path / "plan.json").write_text(json.dumps({"waypoints": P.tolist()}))
+    out = tmp_path / "m.out"
+    assert run(["export", SITE, tmp_path / "plan.json", "--format", fmt, "--output", out], capsys)[0] == 0
+    before = out.read_bytes()
+    (tmp_path / "one.json").write_text(json.dumps({"waypoints": [P[0].tolist(), P[0].tolist()]}))
+    code, _, err = run(["export", SITE, tmp_path / "one.json", "--format", fmt, "--output", out], capsys)
+    line = one_error_line(err)
+    assert code == 2 and "one.json: its waypoints do not make" in line and "the mission flies 1 point" in line
+    assert out.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["m.out", "one.json",
+                                                                                           "plan.json"]

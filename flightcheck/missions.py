@@ -70,6 +70,7 @@ import numpy as np
 from planner.errors import InputError
 from planner.files import atomic_write_text, parse_json, read_head, read_text
 from planner.geo import require_lonlat_geojson
+from flightcheck.trajectory import MAX_CLOCK
 from planner.scenario import MAX_MAGNITUDE
 from planner.threats import Threat
 from planner.zones import Zone
@@ -1470,10 +1471,11 @@ def _read_track_csv(path: Path, frame):
             except (IndexError, ValueError):
                 raise InputError(f"{path}: line {lines[r + 1]} column {names[c]} must be a number, got "
                                  f"{json.dumps(row[i].strip() if i < len(row) else '')[:40]}") from None
-            # the bound of every number a trajectory or plan holds; not on t: a logger's clock may be Unix time
-            if not math.isfinite(v) or (c > 0 and abs(v) > MAX_MAGNITUDE):
-                raise InputError(f"{path}: line {lines[r + 1]} column {names[c]} must be a finite number"
-                                 f"{'' if c == 0 else f' of at most {MAX_MAGNITUDE:g} in size'}, got {v:g}")
+            # the bound of every number a trajectory or plan holds, and of a clock (t)
+            bound = MAX_CLOCK if c == 0 else MAX_MAGNITUDE
+            if not math.isfinite(v) or abs(v) > bound:
+                raise InputError(f"{path}: line {lines[r + 1]} column {names[c]} must be a finite number of at most "
+                                 f"{bound:g} in size, got {v:g}")
             M[r, c] = v
     t = M[:, 0]
     dt = np.diff(t)
@@ -1483,7 +1485,7 @@ def _read_track_csv(path: Path, frame):
     if geographic:
         if frame is None:
             raise InputError(f"{path}: a track in lat, lon, alt needs a scenario with a geo frame (a georeferenced "
-                             f"DEM or [geo].crs); give x, y, z in the scenario's metres instead")
+                             f"DEM, [geo].crs or [geo].origin); give x, y, z in the scenario's metres instead")
         return t, _track_points(path, frame, M[:, 1], M[:, 2], M[:, 3], "row")
     if (np.abs(M[:, 3]) > _LARGEST_ALTITUDE).any():
         raise InputError(f"{path}: column z has an altitude beyond {_LARGEST_ALTITUDE:g} m")

@@ -22,6 +22,9 @@ _GROUPS = {"p": ("x", "y", "z"), "v": ("vx", "vy", "vz"), "a": ("ax", "ay", "az"
 #: Largest size of a position (m), velocity (m/s) or acceleration (m/s²) read from a file: beyond any
 #: map, and its square cannot overflow (a scenario's numbers have the same bound).
 MAX_VALUE = MAX_MAGNITUDE
+#: Largest clock reading ``t`` read from a file, s: a logger's clock may be Unix time (1.7e9 s);
+#: this is 3 000 years, and any difference of two is finite.
+MAX_CLOCK = 1e11
 
 
 def _component(array: str, axis: int, doc: str) -> property:
@@ -390,13 +393,14 @@ def _from_columns(cols: dict, source: str, row_offset: int, row_word: str) -> Tr
     if k < 2:
         raise InputError(f"{source}: needs at least 2 samples, got {k}")
     require_finite(cols, [name for name in COLUMNS if name in cols], source, row_word, row_offset)
-    for name in COLUMNS[1:]:  # not t: a logger's clock may be Unix time
+    for name in COLUMNS:
         if name in cols:
-            big = np.flatnonzero(np.abs(cols[name]) > MAX_VALUE)
+            bound = MAX_CLOCK if name == "t" else MAX_VALUE
+            big = np.flatnonzero(np.abs(cols[name]) > bound)
             if big.size:
                 i = int(big[0])
                 raise InputError(f"{source}: {row_word} {i + row_offset}: column '{name}' is {float(cols[name][i])!r}; "
-                                 f"expected at most {MAX_VALUE:g} in size")
+                                 f"expected at most {bound:g} in size")
     dt = np.diff(t)
     if np.any(dt <= 0):
         i = int(np.flatnonzero(dt <= 0)[0]) + 1

@@ -210,3 +210,19 @@ def test_a_json_trajectory_with_an_integer_too_long_for_python_is_refused_in_wor
     bad.write_text('{"t": [0, ' + "9" * 5000 + '], "x": [0, 1], "y": [0, 0], "z": [0, 0]}')
     with pytest.raises(InputError, match=r"long\.json: not valid JSON \(.*digits.*\); expected a trajectory"):
         Trajectory.read_json(bad)
+
+
+@pytest.mark.parametrize("t0, t1", [(-1.7e308, 1.7e308), (0.0, 1e300)])
+def test_a_clock_beyond_any_log_s_is_refused_in_one_line_without_overflow(tmp_path, recwarn, t0, t1):
+    # Unix time passes (1.7e9 s); clocks whose difference overflows, or lasts ages, do not
+    from flightcheck.missions import read_track
+
+    path = tmp_path / "t.csv"
+    path.write_text(f"t,x,y,z\n{t0!r},100,500,60\n{t1!r},100,500,60\n")
+    for read in (Trajectory.read_csv, lambda p: read_track(p, None)):
+        with pytest.raises(InputError, match=r"expected at most 1e\+11 in size|at most 1e\+11 in size") as info:
+            read(path)
+        assert "\n" not in str(info.value)
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+    path.write_text("t,x,y,z\n1765800000.0,100,500,60\n1765800010.0,100,500,60\n")  # Unix time reads
+    assert Trajectory.read_csv(path).duration == pytest.approx(10.0)

@@ -404,7 +404,8 @@ def _tiff_declares_crs(path: Path) -> bool:
 
     import tifffile
 
-    logging.getLogger("tifffile").setLevel(logging.ERROR)
+    # a damaged tag is logged by tifffile as an ERROR line each time it is met: this reader says what is wrong itself
+    logging.getLogger("tifffile").setLevel(logging.CRITICAL)
     try:
         with tifffile.TiffFile(path) as tif:
             tag = tif.pages[0].tags.get(34735)
@@ -416,8 +417,9 @@ def _tiff_declares_crs(path: Path) -> bool:
 
 
 #: Version of the resampled grids kept by :func:`_load_georeferenced`: raise it when the reading or the
-#: resampling changes (2: unmarked void marks are refused; the count of filled voids is kept).
-RESAMPLED_CACHE_VERSION = 2
+#: resampling changes (2: unmarked void marks are refused; the count of filled voids is kept; 3:
+#: complex heights and CRSs off the Earth are refused).
+RESAMPLED_CACHE_VERSION = 3
 
 
 def _resampled_cache_file(paths: list[Path], cell_size, fill_nodata, frame, height_unit=None) -> Path | None:
@@ -546,6 +548,8 @@ def _read_rasters(datasets, paths, name, height_unit=None):
             raise InputError(f"{p}: the raster's georeferencing names no CRS GDAL can read")
         if ds.count < 1:
             raise InputError(f"{p}: the raster has no band")
+        if not (np.issubdtype(np.dtype(ds.dtypes[0]), np.integer) or np.issubdtype(np.dtype(ds.dtypes[0]), np.floating)):
+            raise InputError(f"{p}: its heights are {ds.dtypes[0]}; expected real numbers (integers or floats)")
         crs = CRS.from_wkt(ds.crs.to_wkt())
         crss.append(crs)
         units.append(_height_unit(ds, crs, p, height_unit))
@@ -806,8 +810,9 @@ def _read_tiff(path: Path):
     import tifffile
 
     # tifffile logs a warning for a GDAL_NODATA value outside the raster's dtype (common for
-    # float32 rasters written with -3.4028e38); the value is parsed here instead
-    logging.getLogger("tifffile").setLevel(logging.ERROR)
+    # float32 rasters written with -3.4028e38), and errors for damaged tags; this reader says
+    # what is wrong itself
+    logging.getLogger("tifffile").setLevel(logging.CRITICAL)
     with tifffile.TiffFile(path) as tif:
         page = tif.pages[0]
         z = page.asarray()

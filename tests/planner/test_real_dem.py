@@ -543,3 +543,26 @@ def test_a_dem_whose_crs_leads_nowhere_on_the_earth_is_one_line_naming_it(tmp_pa
     with pytest.raises(InputError, match="a.tif") as info:
         load_dem(paths if len(paths) > 1 else a, frame=None if frame is None else Frame.of(frame))
     assert needle in str(info.value) and "\n" not in str(info.value)
+
+
+def test_complex_heights_with_a_crs_are_refused_as_the_plain_readers_refuse_them(tmp_path):
+    path = write_tif(tmp_path / "c.tif", np.full((10, 10), 300 + 5j, np.complex64), "EPSG:32616",
+                     from_origin(750_000.0, 4_050_000.0, 30.0, 30.0))
+    with pytest.raises(InputError, match=r"c.tif: its heights are complex64; expected real numbers"):
+        load_dem(path)
+
+
+def test_a_truncated_geotiff_is_one_line_and_nothing_else_on_stderr(tmp_path, capsys):
+    from flightcheck.cli import main
+
+    whole = write_tif(tmp_path / "w.tif", np.full((10, 20), 300.0, np.float32), "EPSG:32616",
+                      from_origin(750_000.0, 4_050_000.0, 30.0, 30.0))
+    (tmp_path / "t.tif").write_bytes(whole.read_bytes()[:300])
+    (tmp_path / "s.toml").write_text('name = "t"\n[terrain]\nfile = "t.tif"\n[limits]\nmin_segment = 1.0\n'
+                                     'max_length = 1000.0\nmin_clearance = 1.0\nmax_turn_deg = 170.0\n'
+                                     'max_climb_deg = 80.0\nceiling = 5000.0\n')
+    (tmp_path / "track.csv").write_text("t,x,y,z\n0,750100,4049900,400\n10,750200,4049900,400\n")
+    code = main(["verify", str(tmp_path / "s.toml"), str(tmp_path / "track.csv"), "--no-fly", "--output-dir",
+                 str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "t.tif: cannot read DEM" in err, err

@@ -692,10 +692,6 @@ def _rings(doc):
     return out
 
 
-def _numbers(values) -> bool:
-    return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
-
-
 def mutate_ring(draw, ring):
     """A ring made invalid in place: self-intersecting, degenerate (2 points, collinear, repeated), unclosed, moved
     off the map or outside its exterior, or one position of the wrong shape."""
@@ -708,7 +704,7 @@ def mutate_ring(draw, ring):
         ring[-1] = copy.deepcopy(ring[0])
     elif op == "short":
         del ring[draw(st.integers(1, 3)):]
-    elif op == "collinear" and all(isinstance(p, list) and len(p) >= 2 and _numbers(p[:2]) for p in ring):
+    elif op == "collinear" and all(isinstance(p, list) and len(p) >= 2 and all(map(_moderate, p[:2])) for p in ring):
         a = ring[0]
         ring[:] = [copy.deepcopy(a), [a[0] + 1e-4, a[1] + 1e-4], [a[0] + 2e-4, a[1] + 2e-4], copy.deepcopy(a)]
     elif op == "repeat":

@@ -225,12 +225,18 @@ def zone_footprints(ax, zones, *, lw: float = 1.2, labels: bool = False) -> None
             ax.annotate(f"Z{k}", (x, y), color=c, ha="left", va="bottom", fontsize=9, fontweight="bold")
 
 
+#: Most vertical edges drawn for one ring of a zone in 3-D.
+ZONE_EDGES = 120
+
+
 def zone_volumes(ax, zones, bottom: float, top: float, terrain=None, *, lw: float = 0.6, alpha: float = 0.7) -> None:
     """Each zone's prism on 3-D axes: its rings at the floor and the ceiling, and the vertical edges.
 
     A band without a floor or ceiling is drawn from ``bottom`` or up to ``top`` (the figure's
     height range); an AGL band is drawn above the terrain under each vertex.
     """
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
     c = COLOURS["zone"]
     for zone in zones:
         for ring in zone.rings:
@@ -241,8 +247,11 @@ def zone_volumes(ax, zones, bottom: float, top: float, terrain=None, *, lw: floa
             lo, hi = np.broadcast_to(lo, len(r)), np.broadcast_to(hi, len(r))
             ax.plot(r[:, 0], r[:, 1], lo, color=c, lw=lw, alpha=alpha)
             ax.plot(r[:, 0], r[:, 1], hi, color=c, lw=lw, alpha=alpha)
-            for (x, y), z0, z1 in zip(r[:-1], lo[:-1], hi[:-1]):
-                ax.plot([x, x], [y, y], [z0, z1], color=c, lw=lw * 0.6, alpha=alpha)
+            # one collection, and a ring of thousands of vertices (a buffered circle) gets a
+            # readable number of edges rather than a solid wall that takes a minute to draw
+            every = np.arange(0, len(r) - 1, max(1, (len(r) - 1) // ZONE_EDGES))
+            edges = np.stack([np.column_stack([r[every], lo[every]]), np.column_stack([r[every], hi[every]])], axis=1)
+            ax.add_collection3d(Line3DCollection(edges, colors=c, linewidths=lw * 0.6, alpha=alpha))
 
 
 def start_goal(ax, scenario, *, size: float = 9, labels: bool = True) -> None:

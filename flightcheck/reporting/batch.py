@@ -108,6 +108,7 @@ def _protocol(p) -> str:
 
 
 def _title(scenario, protocol, protocols):
+    scenario = F.fit_label(scenario, 40)
     return scenario if len(protocols) == 1 else f"{scenario}, {_protocol(protocol)}"
 
 

@@ -175,7 +175,7 @@ def map_figure(scenario, tracks: dict[str, np.ndarray]):
                 text = f"T{k}: dome r = {th.radius:g} m; the {_legend_name(main_name)} track passes above its top"
         handles.append(Patch(facecolor=colour, edgecolor=colour, alpha=0.6, label=text))
     for k, zone in enumerate(getattr(scenario, "zones", ())):
-        handles.append(Patch(facecolor="none", edgecolor=F.COLOURS["zone"], hatch="//", label=f"Z{k}: no-fly {zone.describe()}"))
+        handles.append(Patch(facecolor="none", edgecolor=F.COLOURS["zone"], hatch="//", label=F.fit_label(f"Z{k}: no-fly {zone.describe()}", 70)))
     for name, p in tracks.items():
         style = dict(TRACK_STYLES.get(name, {}), **({"marker": "o", "ms": 3} if name == "plan" else {}))
         handles += ax.plot(p[:, 0], p[:, 1], label=name, **style)
@@ -187,7 +187,7 @@ def map_figure(scenario, tracks: dict[str, np.ndarray]):
     for h in handles:  # two columns of long labels would be wider than the figure, and be cut
         h.set_label(textwrap.fill(h.get_label(), 70, subsequent_indent="  "))
     fig.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=8)
-    ax.set_title(f"{scenario.name}: map")
+    ax.set_title(f"{F.fit_label(scenario.name)}: map")
     return fig
 
 

@@ -49,6 +49,12 @@ def threat_colour(k: int) -> str:
 HEIGHT_EXAGGERATION = 3
 
 
+def fit_label(text: str, limit: int = 60) -> str:
+    """``text`` cut to ``limit`` characters with an ellipsis: a name of any length leaves a figure its layout."""
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
 def new_figure(figsize, layout: str | None = None) -> Figure:
     """A figure not registered with pyplot.
 

@@ -459,8 +459,11 @@ def _load_georeferenced(paths: list[Path], cell_size, origin, fill_nodata, frame
         raise InputError(f"{name}: [terrain].origin cannot move a DEM that has a CRS; its georeferencing places it")
     cached = _resampled_cache_file(paths, cell_size, fill_nodata, frame, height_unit)
     if cached is not None and cached.is_file():
+        import io
+
         try:
-            with np.load(cached, allow_pickle=False) as d:
+            # from bytes: a torn file that np.load gives up on leaves no handle open
+            with np.load(io.BytesIO(cached.read_bytes()), allow_pickle=False) as d:
                 filled = int(d["filled"])
                 return Terrain(d["elevation"], tuple(d["origin"]), float(d["cell_size"]), str(d["source"]),
                                crs=str(d["crs"]), resampled_from=str(d["resampled_from"]) or None, filled=filled,

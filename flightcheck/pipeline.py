@@ -103,6 +103,7 @@ def check_scenario(scenario, algorithm: str = "default", seed: int = 1, *, pop_s
     say = progress or (lambda text: None)
     seeds = RunSeeds.of_check(seed)
     limits = FlightLimits.of(scenario)
+    _refuse_too_slow(scenario, limits, scenario.straight_length)  # no path is shorter than the straight line
     say(f"planning with {algorithm} (seed {seed})")
     planned = plan_stage(scenario, algorithm=algorithm, seed=seeds.planner, pop_size=pop_size, iterations=iterations)
     stages = [planned]
@@ -133,6 +134,22 @@ def _check_options(seed, turbulence, wind_samples, require) -> None:
     check_turbulence(turbulence)
 
 
+def _speed_source(scenario, speed_from) -> str:
+    """Who set the speed a trajectory is planned at, for a message: the mission's file or the scenario's key."""
+    speed = scenario.flight.cruise_speed
+    return (f"{speed_from}: at the mission's DO_CHANGE_SPEED {speed:g} m/s" if speed_from else
+            f"{scenario.source}: at [flight].cruise_speed {speed:g} m/s")
+
+
+def _refuse_too_slow(scenario, limits, length: float, speed_from=None) -> None:
+    """An InputError before any work when ``length`` m at the planned speed already takes longer than flightcheck flies."""
+    from flightcheck.trajectory import MAX_FLIGHT_TIME
+
+    if length / limits.cruise_speed > MAX_FLIGHT_TIME:
+        raise InputError(f"{_speed_source(scenario, speed_from)}, {length:.0f} m take at least "
+                         f"{length / limits.cruise_speed:.0f} s; flightcheck flies at most {MAX_FLIGHT_TIME:g} s (2 h)")
+
+
 def _weather(scenario, wind, turbulence) -> tuple[tuple, str]:
     level = scenario.flight.turbulence if turbulence is None else turbulence
     return tuple(float(c) for c in (scenario.flight.wind if wind is None else wind)), level
@@ -154,10 +171,7 @@ def _fly(scenario, trajectory, limits, seeds, steady, level, wind_samples, requi
     from flightcheck.trajectory import check_flight_time
 
     # a slip such as a cruise speed of 0.01 m/s: hours to simulate and a report too large to draw
-    speed = scenario.flight.cruise_speed
-    check_flight_time(trajectory, f"{speed_from}: the smoothed trajectory (at the mission's DO_CHANGE_SPEED "
-                                  f"{speed:g} m/s)" if speed_from else
-                      f"{scenario.source}: the smoothed trajectory (at [flight].cruise_speed {speed:g} m/s)")
+    check_flight_time(trajectory, f"{_speed_source(scenario, speed_from)}: the smoothed trajectory")
     if wind_samples == 1:
         say(f"flying {trajectory.duration:.0f} s of trajectory in JSBSim")
         return fly_stage(scenario, trajectory, limits, wind=steady, turbulence=level, rng=seeds.gusts), None
@@ -232,6 +246,8 @@ def verify_subject(scenario, subject, *, fly: bool = True, seed: int = 1, wind=N
     elif fly:
         scenario = ends
         if subject.kind == "path":
+            _refuse_too_slow(scenario, limits, float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()),
+                             None if subject.speed is None else subject.source)
             say("smoothing the path into a trajectory (CasADi/IPOPT)")
             smoothed = smooth_stage(scenario, P, limits)
             stages.append(smoothed)

@@ -572,9 +572,11 @@ def test_a_trajectory_longer_than_flightcheck_flies_is_refused_before_it_flies(t
     slow = tmp_path / "slow.toml"
     slow.write_text(text + "\n[flight]\ncruise_speed = 0.1\n")
     code = cli.main(["check", str(slow), "--algorithm", "pso", "--output-dir", str(tmp_path / "out")])
-    err = capsys.readouterr().err.strip().splitlines()[-1]
-    assert code == 2 and "the smoothed trajectory (at [flight].cruise_speed 0.1 m/s): lasts" in err
-    assert "flies at most 7200 s (2 h)" in err
+    lines = capsys.readouterr().err.strip().splitlines()
+    err = lines[-1]
+    # refused before the plan: the straight line alone takes longer at that speed
+    assert code == 2 and "slow.toml: at [flight].cruise_speed 0.1 m/s, 1265 m take at least 12649 s" in err
+    assert "flies at most 7200 s (2 h)" in err and not any("planning" in line for line in lines)
     assert not (tmp_path / "out").exists()
 
 

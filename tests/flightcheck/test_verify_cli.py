@@ -178,8 +178,9 @@ def test_a_mission_too_slow_to_fly_names_the_mission_not_the_site(tmp_path, caps
     crawl = _mission_at(0.01, tmp_path / "crawl.plan")
     code, _, err = run(["verify", SITE, crawl, "--output-dir", tmp_path / "out"], capsys)
     assert code == 2
-    assert err.strip().splitlines()[-1].startswith(f"flightcheck: error: {crawl}: the smoothed trajectory (at the mission's DO_CHANGE_SPEED "
-                          f"0.01 m/s): lasts"), err
+    assert err.strip().splitlines()[-1].startswith(f"flightcheck: error: {crawl}: at the mission's DO_CHANGE_SPEED "
+                                                   f"0.01 m/s, "), err
+    assert "take at least" in err and "smoothing" not in err  # refused before the work
 
 
 @pytest.mark.slow

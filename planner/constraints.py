@@ -1035,6 +1035,9 @@ class Violation:
     time : float or None
         For a track judged with its times (:func:`check_track`), when it happens, s, as the
         message says it; None otherwise.
+    obstacle : int or None
+        For a ``threat`` or ``zone`` violation, which: its index in ``scenario.threats`` or
+        ``scenario.zones``; None otherwise.
     """
 
     constraint: str
@@ -1044,6 +1047,7 @@ class Violation:
     position: tuple[float, float, float] | None
     message: str
     time: float | None = None
+    obstacle: int | None = None
 
     def __str__(self) -> str:
         return self.message
@@ -1057,6 +1061,7 @@ class Violation:
             "position": None if self.position is None else list(self.position),
             "message": self.message,
             "time": self.time,
+            "obstacle": self.obstacle,
         }
 
 
@@ -1450,7 +1455,8 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
         th = scenario.threats[j]
         out.append(
             Violation("threat", float(pen[i, j]), "m", int(i), _pos(p),
-                      f"segment {i} enters threat {j} ({th.describe()}) {format_amount(pen[i, j])} m deep at {format_point(p)}")
+                      f"segment {i} enters threat {j} ({th.describe()}) {format_amount(pen[i, j])} m deep at {format_point(p)}",
+                      obstacle=int(j))
         )
     seg, zone = np.nonzero(zlen > TOLERANCE)
     for n in np.argsort(-zlen[seg, zone], kind="stable"):
@@ -1458,7 +1464,8 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
         p = at(i, zt[i, j])
         out.append(
             Violation("zone", float(zlen[i, j]), "m", i, _pos(p),
-                      f"segment {i} enters zone {scenario.zones[j].describe()} for {format_amount(zlen[i, j])} m at {format_point(p)}")
+                      f"segment {i} enters zone {scenario.zones[j].describe()} for {format_amount(zlen[i, j])} m at {format_point(p)}",
+                      obstacle=j)
         )
     extremes: dict = {}
     if climb.size:
@@ -1616,14 +1623,15 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
             out.append(Violation("threat", float(pen[i, j]), "m", i, _pos(p),
                                  f"at {when(i + pen_t[i, j])} the track enters threat {j} "
                                  f"({scenario.threats[j].describe()}) {format_amount(pen[i, j])} m deep at {format_point(p)}",
-                                 time_at(i + pen_t[i, j])))
+                                 time_at(i + pen_t[i, j]), obstacle=j))
     for j in range(zlen.shape[1]):
         for a, b in _runs(zlen[:, j] > TOLERANCE):
             inside = float(zlen[a:b + 1, j].sum())
             p = at(a, zt[a, j])
             out.append(Violation("zone", inside, "m", a, _pos(p),
                                  f"at {when(a + zt[a, j])} the track enters zone {scenario.zones[j].describe()} "
-                                 f"for {format_amount(inside)} m at {format_point(p)}", time_at(a + zt[a, j])))
+                                 f"for {format_amount(inside)} m at {format_point(p)}", time_at(a + zt[a, j]),
+                                 obstacle=j))
     over = P[:, 2] - lim.ceiling
     for a, b in _runs(over > TOLERANCE):
         i = a + int(np.argmax(over[a:b + 1]))

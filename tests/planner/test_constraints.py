@@ -552,7 +552,7 @@ def expected_row(sc, report: CheckReport) -> np.ndarray:
     """The population kernel's row implied by check's violations (docs/model.md §6 normalisation)."""
     amounts = {c: 0.0 for c in CONSTRAINTS}
     for v in report.violations:
-        amounts[v.constraint] += v.amount / (sc.threats[_threat_index(v)].radius if v.constraint == "threat" else 1.0)
+        amounts[v.constraint] += v.amount / (sc.threats[v.obstacle].radius if v.constraint == "threat" else 1.0)
     L0 = sc.straight_length
     H = max(sc.limits.ceiling, 1.0)
     return np.array([
@@ -566,11 +566,6 @@ def expected_row(sc, report: CheckReport) -> np.ndarray:
         amounts["threat"],
         amounts["zone"] / L0,
     ])
-
-
-def _threat_index(v: Violation) -> int:
-    # "segment i enters threat j (...)"
-    return int(v.message.split("threat ")[1].split(" ")[0])
 
 
 def test_population_violations_agree_with_check_row_by_row():
@@ -850,3 +845,17 @@ def test_assert_feasible_judges_a_flown_track_as_check_track_does():
     low[40:45, 2] = 5.0
     with pytest.raises(AssertionError, match=r"at t = 32\.0 s the track is 5\.0 m above the terrain"):
         assert_feasible(sc, low, times)
+
+
+def test_a_threat_or_zone_violation_says_which_by_its_index():
+    from planner.zones import Zone
+
+    sc = Scenario.load("paper-case1")
+    sc = sc.with_(zones=(Zone((np.array([[600.0, 480.0], [700.0, 480.0], [700.0, 520.0], [600.0, 520.0]]),),
+                              name="box"),))
+    P = np.array([sc.start, [sc.threats[2].center[0], sc.threats[2].center[1], 60.0], [650.0, 500.0, 90.0], sc.goal])
+    found = {(v.constraint, v.obstacle) for v in check(sc, P).violations if v.constraint in ("threat", "zone")}
+    assert ("threat", 2) in found and ("zone", 0) in found
+    track = check_track(sc, np.linspace(P[:-1], P[1:], 50).transpose(1, 0, 2).reshape(-1, 3))
+    assert ("threat", 2) in {(v.constraint, v.obstacle) for v in track.violations}
+    assert all(v.obstacle is None for v in track.violations if v.constraint not in ("threat", "zone"))

@@ -291,6 +291,7 @@ ENDPOINT_ROOM = 1.0
 
 
 def _note_endpoints_at_limits(scenario) -> None:
+    """A note for a start or goal less than :data:`ENDPOINT_ROOM` inside the clearance floor or the ceiling."""
     lim = scenario.limits
     for name, p in (("start", scenario.start), ("goal", scenario.goal)):
         if p is None:
@@ -687,8 +688,8 @@ def _cmd_export(args) -> int:
 
     scenario = _load_scenario(args.scenario, endpoints=False)
     if scenario.frame is None:
-        raise InputError(f"{scenario.source}: export needs a geo frame (a georeferenced DEM, [geo].crs or [geo].origin) to turn x/y "
-                         f"into latitude and longitude")
+        raise InputError(f"{scenario.source}: export needs a geo frame (a georeferenced DEM, [geo].crs or "
+                         f"[geo].origin) to turn x/y into latitude and longitude")
     if args.format == "kml" and args.altitude != "amsl":
         raise InputError(f"export: --format kml writes absolute altitudes (altitudeMode absolute); --altitude "
                          f"{args.altitude} is for qgc, waypoints and geojson")
@@ -719,7 +720,8 @@ def _cmd_export(args) -> int:
         draft = missions.write_path(Path(folder) / "mission", waypoints, scenario.frame, scenario.terrain,
                                     fmt=args.format, **options)
         if args.format in ("qgc", "waypoints", "geojson"):
-            # a mission is judged as read back, as `verify --no-fly` reads it: an RTL adds the way home
+            # a mission is judged as read back, as `verify --no-fly` reads it: an RTL adds the way home;
+            # by the format written, not the file's name: Mission Planner users save .txt
             suffix = {"qgc": ".plan", "waypoints": ".waypoints"}.get(args.format, ".geojson")
             try:
                 subject = mission_subject(draft, suffix, scenario)

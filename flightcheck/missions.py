@@ -1322,7 +1322,7 @@ def mission_options(scenario, points_xyz, fmt: str, **given) -> tuple[dict, tupl
 
 def write_path_for_scenario(path: str | os.PathLike, points_xyz, scenario, *, fmt: str | None = None,
                             **options) -> Path:
-    """:func:`write_path` with the scenario's frame, terrain and :func:`mission_options`, as ``flightcheck export`` writes it."""
+    """:func:`write_path` with the scenario's frame, terrain and :func:`mission_options`, as ``export`` writes it."""
     fmt = fmt or _format_of(path)
     options, _ = mission_options(scenario, points_xyz, fmt, **options)
     return write_path(path, points_xyz, scenario.frame, scenario.terrain, fmt=fmt, **options)

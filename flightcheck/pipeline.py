@@ -142,7 +142,7 @@ def _speed_source(scenario, speed_from) -> str:
 
 
 def _refuse_too_slow(scenario, limits, length: float, speed_from=None) -> None:
-    """An InputError before any work when ``length`` m at the planned speed already takes longer than flightcheck flies."""
+    """An InputError before any work when ``length`` m at the planned speed take longer than flightcheck flies."""
     from flightcheck.trajectory import MAX_FLIGHT_TIME
 
     if length / limits.cruise_speed > MAX_FLIGHT_TIME:

@@ -71,9 +71,15 @@ class Frame:
 
     @classmethod
     def utm(cls, lat: float, lon: float) -> Frame:
-        """The WGS 84 UTM zone of the point ``(lat, lon)``, deg."""
-        if not (-80.0 <= lat <= 84.0 and -180.0 <= lon <= 180.0):
-            raise InputError(f"({lat:g}, {lon:g}) is outside the UTM zones (latitude -80 to 84 deg); set [geo].crs")
+        """The WGS 84 UTM zone of the point ``(lat, lon)``, deg; beyond the zones' latitudes (-80 to 84), UPS.
+
+        The Universal Polar Stereographic grids (EPSG:32661 north, EPSG:32761 south) are UTM's own
+        complement: their scale is within 0.6 % of true up to the pole.
+        """
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            raise InputError(f"({lat:g}, {lon:g}) are not degrees of a place on Earth")
+        if not -80.0 <= lat <= 84.0:
+            return cls.of("EPSG:32661" if lat > 0 else "EPSG:32761")
         zone = min(int((lon + 180.0) // 6.0) + 1, 60)
         return cls.of(f"EPSG:{(32600 if lat >= 0 else 32700) + zone}")
 
@@ -116,8 +122,8 @@ class Frame:
             zone = Frame.utm(float(lat), float(lon)).crs
             raise InputError(f"{source}: {self.name or self.crs} stretches distances by {100 * (scale - 1.0):+.1f} % at "
                              f"the site (scale factor {scale:.4f}), and flightcheck measures lengths, radii and "
-                             f"clearances in its metres; set [geo].crs = '{zone}' (the site's UTM zone: the DEM is "
-                             f"resampled into it)")
+                             f"clearances in its metres; set [geo].crs = '{zone}' (the site's UTM or UPS zone: the DEM "
+                             f"is resampled into it)")
 
     def point_xy(self, lat: float, lon: float, source: str) -> tuple[float, float]:
         """:meth:`to_xy` of one point, with an :class:`InputError` naming ``source`` for a bad one."""

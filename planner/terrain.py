@@ -501,8 +501,14 @@ def _resample_georeferenced(paths: list[Path], cell_size, fill_nodata, frame, he
             raise InputError(f"{p}: an SRTM .hgt tile must be named after its south-west corner, like N36W085.hgt")
         if p.suffix.lower() not in (".tif", ".tiff", ".hgt"):
             raise InputError(f"{p}: unsupported DEM tile format '{p.suffix}'; expected .tif, .tiff or .hgt")
+    import warnings
+
+    from rasterio.errors import NotGeoreferencedWarning
+
     try:
-        with ExitStack() as stack:
+        with ExitStack() as stack, warnings.catch_warnings():
+            # a raster without georeferencing is refused below in words of its own
+            warnings.simplefilter("ignore", NotGeoreferencedWarning)
             datasets = [stack.enter_context(rasterio.open(p)) for p in paths]
             z, transform, crs, factor, unit = _read_rasters(datasets, paths, name, height_unit)
     except InputError:

@@ -566,3 +566,10 @@ def test_a_truncated_geotiff_is_one_line_and_nothing_else_on_stderr(tmp_path, ca
                  str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "t.tif: cannot read DEM" in err, err
+
+
+def test_a_geographic_dem_beyond_the_utm_zones_is_put_on_the_polar_grid(tmp_path):
+    path = write_tif(tmp_path / "pole.tif", np.full((41, 41), 2800.0, np.float32), "EPSG:4326",
+                     from_origin(0.0, -81.0, 0.01, 0.001))  # on UPS South's 0 deg meridian: a grid it holds
+    assert load_dem(path).crs == "EPSG:32761"  # UPS South
+    assert Frame.utm(85.0, 10.0).crs == "EPSG:32661" and Frame.utm(47.0, 8.0).crs == "EPSG:32632"

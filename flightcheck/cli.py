@@ -708,7 +708,6 @@ def _cmd_export(args) -> int:
     mission = {"altitude": args.altitude, "end": args.end}
     given = {"qgc": mission, "waypoints": mission, "geojson": {"altitude": args.altitude}, "kml": {}}[args.format]
     options, left_out = missions.mission_options(scenario, waypoints, args.format, **given)
-    note_fence_left_out(left_out, args.output.name)
     # written where flightcheck reads it back first: a file it would itself refuse (a point on the
     # map's edge that the format's rounding puts off it) reaches neither the output nor a ground station
     import dataclasses
@@ -731,6 +730,7 @@ def _cmd_export(args) -> int:
             subject = dataclasses.replace(subject, source=str(args.output))
         else:  # KML is written for people to look at; nothing reads it back
             subject = Subject("path", str(args.plan), f"plan.json, {len(waypoints)} waypoints", waypoints)
+        note_fence_left_out(left_out, args.output.name)
         # written either way (the ground station may want to see it), but the exit status tells
         written = atomic_write_bytes(args.output, draft.read_bytes())
     print(f"wrote {written} ({args.format}, {len(waypoints)} points, altitudes {args.altitude})")

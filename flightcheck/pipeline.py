@@ -218,6 +218,9 @@ def verify_subject(scenario, subject, *, fly: bool = True, seed: int = 1, wind=N
     limits = FlightLimits.of(scenario)
     steady, level = _weather(scenario, wind, turbulence)
     P = np.asarray(subject.points, dtype=float)
+    if fly and subject.kind == "path":
+        _refuse_too_slow(scenario, limits, float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()),
+                         None if subject.speed is None else subject.source)
     say(f"checking {subject.description} from {subject.source}")
     t0 = time.perf_counter()
     if subject.kind in ("flight", "track"):
@@ -246,8 +249,6 @@ def verify_subject(scenario, subject, *, fly: bool = True, seed: int = 1, wind=N
     elif fly:
         scenario = ends
         if subject.kind == "path":
-            _refuse_too_slow(scenario, limits, float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()),
-                             None if subject.speed is None else subject.source)
             say("smoothing the path into a trajectory (CasADi/IPOPT)")
             smoothed = smooth_stage(scenario, P, limits)
             stages.append(smoothed)

@@ -6,8 +6,10 @@ bilinearly when it is not already on square cells of that frame (:func:`load_dem
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -61,6 +63,11 @@ class Peak:
     height: float
     sx: float
     sy: float
+
+
+#: Finest grid a terrain may have, m: finer than any survey DEM (lidar's are some 10 cm). Checks
+#: walk a path cell by cell, so a grid of micrometre cells would take minutes for a short track.
+MIN_CELL_SIZE = 0.01
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,8 +125,9 @@ class Terrain:
         z = np.ascontiguousarray(self.elevation, dtype=np.float64)
         if z.ndim != 2 or z.shape[0] < 2 or z.shape[1] < 2:
             raise InputError(f"{self.source}: elevation must be a 2-D grid of at least 2 x 2, got shape {z.shape}")
-        if not (math.isfinite(self.cell_size) and self.cell_size > 0):
-            raise InputError(f"{self.source}: cell_size must be a positive number of metres, got {self.cell_size}")
+        if not (math.isfinite(self.cell_size) and self.cell_size >= MIN_CELL_SIZE):
+            raise InputError(f"{self.source}: cell_size must be at least {MIN_CELL_SIZE:g} m, got {self.cell_size:g} "
+                             f"(a grid finer than any survey's, or a unit slip)")
         bad = int(np.count_nonzero(~np.isfinite(z)))
         if bad:
             raise InputError(f"{self.source}: elevation has {bad} NaN or nodata element(s); fill them or crop the DEM")
@@ -506,7 +514,7 @@ def _resample_georeferenced(paths: list[Path], cell_size, fill_nodata, frame, he
     from rasterio.errors import NotGeoreferencedWarning
 
     try:
-        with ExitStack() as stack, warnings.catch_warnings():
+        with ExitStack() as stack, warnings.catch_warnings(), _gdal_log_quiet():
             # a raster without georeferencing is refused below in words of its own
             warnings.simplefilter("ignore", NotGeoreferencedWarning)
             datasets = [stack.enter_context(rasterio.open(p)) for p in paths]
@@ -609,6 +617,27 @@ def _height_unit(ds, crs, path, given: str | None = None) -> tuple[float, str]:
                              f"leave height_unit out or correct it")
         return found or (factor, given)
     return found or (1.0, "metre")
+
+
+@contextlib.contextmanager
+def _gdal_log_quiet():
+    """Drop what rasterio's GDAL callbacks cannot pass on: a damaged file's message in bytes that are not
+    UTF-8 raises inside them, and Python would print that (with a traceback) beside the one-line error."""
+    unraisable_hook, except_hook = sys.unraisablehook, sys.excepthook
+
+    def drop_unraisable(unraisable):
+        if not isinstance(unraisable.exc_value, UnicodeDecodeError):
+            unraisable_hook(unraisable)
+
+    def drop_printed(kind, value, tb):
+        if not issubclass(kind, UnicodeDecodeError):
+            except_hook(kind, value, tb)
+
+    sys.unraisablehook, sys.excepthook = drop_unraisable, drop_printed
+    try:
+        yield
+    finally:
+        sys.unraisablehook, sys.excepthook = unraisable_hook, except_hook
 
 
 def _to_frame(z, transform, crs, frame, cell_size, name, kind, height_unit) -> Terrain:

@@ -90,6 +90,8 @@ def png_bytes(fig: Figure, dpi: int = 100) -> bytes:
     with warnings.catch_warnings():
         # a name in a script the font lacks (a zone called 機場) is drawn as boxes: legible in the page's tables
         warnings.filterwarnings("ignore", message="Glyph .* missing from", category=UserWarning)
+        # a map of a track far beside a long thin DEM leaves no room to lay out: drawn as it comes
+        warnings.filterwarnings("ignore", message="constrained_layout not applied", category=UserWarning)
         fig.savefig(buf, format="png", dpi=dpi, bbox_inches=None if constrained else "tight")
     return buf.getvalue()
 

@@ -180,7 +180,7 @@ def test_a_mission_too_slow_to_fly_names_the_mission_not_the_site(tmp_path, caps
     assert code == 2
     assert err.strip().splitlines()[-1].startswith(f"flightcheck: error: {crawl}: at the mission's DO_CHANGE_SPEED "
                                                    f"0.01 m/s, "), err
-    assert "take at least" in err and "smoothing" not in err  # refused before the work
+    assert "take at least" in err and err.count("\n") == 1  # refused before the work, in one line
 
 
 @pytest.mark.slow

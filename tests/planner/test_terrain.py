@@ -457,3 +457,11 @@ def test_an_elevation_beyond_any_terrain_on_earth_is_an_input_error():
 def test_a_terrain_reads_as_one_line_not_its_grid():
     t = Terrain(np.zeros((300, 400)), (5.0, 6.0), 10.0, "dem.npy", crs="EPSG:32616")
     assert repr(t) == "Terrain(source='dem.npy', shape=(300, 400), cell_size=10.0, origin=(5.0, 6.0), crs='EPSG:32616')"
+
+
+def test_a_grid_finer_than_a_centimetre_is_refused_before_a_check_walks_it():
+    from planner.terrain import MIN_CELL_SIZE
+
+    with pytest.raises(InputError, match=r"cell_size must be at least 0.01 m, got 3e-08"):
+        Terrain(np.zeros((5, 20)), (0.0, 0.0), 3e-8, "tiny")
+    assert Terrain(np.zeros((5, 20)), (0.0, 0.0), MIN_CELL_SIZE, "lidar").cell_size == MIN_CELL_SIZE

@@ -135,9 +135,10 @@ def _read_subject(path: Path, scenario) -> Subject:
     if suffix in (".plan", ".waypoints", ".geojson", ".ulg"):
         return mission_subject(path, suffix, scenario)
     if suffix == ".json":
-        if _is_geojson(path):
-            return mission_subject(path, ".geojson", scenario)
-        if _is_trajectory_json(path):
+        kind = _json_kind(path)
+        if kind in (".geojson", ".plan"):  # a mission saved under another name
+            return mission_subject(path, kind, scenario)
+        if kind == "trajectory":
             from flightcheck.trajectory import Trajectory, check_flight_time
 
             traj = check_flight_time(Trajectory.read_json(path), path)
@@ -149,8 +150,12 @@ def _read_subject(path: Path, scenario) -> Subject:
         return Subject("path", str(path), f"plan.json, {len(W)} waypoints", W)
     if suffix == ".csv":
         return _csv_subject(path, scenario)
+    from planner.files import read_head
+
+    if read_head(path, 7, "subject file") == b"QGC WPL":  # Mission Planner saves its missions as .txt
+        return mission_subject(path, ".waypoints", scenario)
     raise InputError(f"{path}: unknown subject type '{suffix or path.name}'; expected .plan, .waypoints, .geojson, "
-                     f".json, .csv or .ulg")
+                     f".json, .csv or .ulg, or a Mission Planner text file (first line QGC WPL)")
 
 
 def builtin_subject(name) -> Path | None:
@@ -167,25 +172,22 @@ def builtin_subject(name) -> Path | None:
     return Path(str(ref))
 
 
-def _is_geojson(path: Path) -> bool:
+def _json_kind(path: Path) -> str:
+    """What a ``.json`` subject is, by its content: ``".geojson"``, ``".plan"`` (QGroundControl's), ``"trajectory"``
+    (``smooth --output x.json``: an object with ``columns``) or ``"plan.json"`` (whose reader names any problem)."""
     from planner.files import parse_json, read_text
 
     try:
-        doc = parse_json(read_text(path, "subject file"), str(path))
+        doc = parse_json(read_text(path, "subject file"), str(path), "subject")
     except InputError:  # not JSON at all: the plan reader says why
-        return False
-    return isinstance(doc, dict) and doc.get("type") in ("Feature", "FeatureCollection", "LineString")
-
-
-def _is_trajectory_json(path: Path) -> bool:
-    """Whether ``path`` is the JSON form of a trajectory (``smooth --output x.json``): an object with ``columns``."""
-    from planner.files import parse_json, read_text
-
-    try:
-        doc = parse_json(read_text(path, "subject"), str(path), "subject")
-    except InputError:
-        return False  # read_plan names the problem
-    return isinstance(doc, dict) and "columns" in doc and "waypoints" not in doc
+        return "plan.json"
+    if not isinstance(doc, dict):
+        return "plan.json"
+    if doc.get("type") in ("Feature", "FeatureCollection", "LineString"):
+        return ".geojson"
+    if doc.get("fileType") == "Plan":
+        return ".plan"
+    return "trajectory" if "columns" in doc and "waypoints" not in doc else "plan.json"
 
 
 def _header(path: Path) -> list[str]:

@@ -592,3 +592,17 @@ def test_an_export_that_would_not_read_back_writes_nothing_and_names_the_plan(tm
     assert code == 2 and "one.json: its waypoints do not make" in line and "the mission flies 1 point" in line
     assert out.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["m.out", "one.json",
                                                                                            "plan.json"]
+
+
+def test_a_mission_saved_under_another_name_is_read_by_its_content(tmp_path, capsys, site):
+    # QGroundControl's .plan is JSON; Mission Planner saves .txt: both read as the missions they are
+    P = load_subject(MISSION, site).points
+    (tmp_path / "plan.json").write_text(json.dumps({"waypoints": P.tolist()}))
+    for fmt, name in (("qgc", "m.json"), ("waypoints", "m.txt")):
+        assert run(["export", SITE, tmp_path / "plan.json", "--format", fmt, "--output", tmp_path / name], capsys)[0] == 0
+        back = load_subject(tmp_path / name, site)
+        assert back.kind == "path" and back.description.endswith("mission, 12 points"), back.description
+        np.testing.assert_allclose(back.points, P, atol=0.01)
+    (tmp_path / "notes.txt").write_text("hello\n")
+    code, _, err = run(["verify", SITE, tmp_path / "notes.txt", "--no-fly", "--output-dir", tmp_path / "o"], capsys)
+    assert code == 2 and "unknown subject type '.txt'" in one_error_line(err)

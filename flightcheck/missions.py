@@ -304,6 +304,22 @@ def _command_name(c: int) -> str:
     return f"command {c}"
 
 
+#: How far off the map a mission's point may land through the rounding of its latitude and longitude
+#: (7 decimals of a degree are 1.1 cm; the projection's own round trip less than a micrometre), m: such a
+#: point, a waypoint on the map's edge as written, is read back onto the edge. Farther is off the map.
+ROUNDING_ON_MAP = 0.02
+
+
+def _on_map(terrain, xy) -> tuple[float, float]:
+    """``xy`` (m), moved onto the map's edge when it is off the map by no more than :data:`ROUNDING_ON_MAP`."""
+    x, y = xy
+    if terrain is None:
+        return x, y
+    x0, x1, y0, y1 = terrain.extent
+    ex, ey = min(max(x, x0), x1), min(max(y, y0), y1)
+    return (ex, ey) if math.hypot(ex - x, ey - y) <= ROUNDING_ON_MAP else (x, y)
+
+
 def _fly(items: list[_Item], home, frame, terrain, src: str, no_home: str = "the file gives no home position"):
     """The points a vehicle flies through for ``items`` (the rules of the module docstring); ``no_home``
     says why ``home`` is None, for the messages of the items that need it."""
@@ -314,7 +330,7 @@ def _fly(items: list[_Item], home, frame, terrain, src: str, no_home: str = "the
     whs: list[str] = []
     home_xy = None
     if home is not None:
-        home_xy = frame.point_xy(home[0], home[1], f"{src}: {home[3]}")
+        home_xy = _on_map(terrain, frame.point_xy(home[0], home[1], f"{src}: {home[3]}"))
     notes: list[str] = []
     home_z = None  # the altitude the mission flies from, once worked out
 
@@ -405,7 +421,7 @@ def _fly(items: list[_Item], home, frame, terrain, src: str, no_home: str = "the
         if c == NAV_LAND:
             if not pts:
                 raise InputError(f"{src}: {what} lands before the vehicle has flown anywhere")
-            x, y = frame.point_xy(lat, lon, f"{src}: {what}")
+            x, y = _on_map(terrain, frame.point_xy(lat, lon, f"{src}: {what}"))
             ground_at(x, y, f"{what} at ({lat:.7f}, {lon:.7f})")
             z = pts[-1][2]
             add(x, y, z, lat, lon, z, 0, c, it.where)
@@ -419,7 +435,7 @@ def _fly(items: list[_Item], home, frame, terrain, src: str, no_home: str = "the
             if math.isfinite(radius) and radius != 0.0:
                 raise InputError(f"{src}: {what} circles at radius {radius:g} m; flightcheck flies a loiter only "
                                  f"as a hover at its point (radius 0)")
-        x, y = frame.point_xy(lat, lon, f"{src}: {what}")
+        x, y = _on_map(terrain, frame.point_xy(lat, lon, f"{src}: {what}"))
         ground = ground_at(x, y, f"{what} at ({lat:.7f}, {lon:.7f})")
         kind = GLOBAL_FRAMES[it.frame]
         if kind == "amsl":
@@ -861,7 +877,7 @@ def read_geojson_path(path: str | os.PathLike, frame, terrain=None) -> Mission:
         lon, lat, alt = (_number(v, src, f"{key}[{j}]") for j, v in enumerate(c))
         if abs(alt) > _LARGEST_ALTITUDE:
             raise InputError(f"{src}: {key}[2] altitude {alt:g} m is beyond {_LARGEST_ALTITUDE:g} m")
-        x, y = frame.point_xy(lat, lon, f"{src}: {key}")
+        x, y = _on_map(terrain, frame.point_xy(lat, lon, f"{src}: {key}"))
         ground = math.nan
         if terrain is not None:
             ground = terrain.height_at(x, y)

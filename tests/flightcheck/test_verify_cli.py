@@ -606,3 +606,18 @@ def test_a_mission_saved_under_another_name_is_read_by_its_content(tmp_path, cap
     (tmp_path / "notes.txt").write_text("hello\n")
     code, _, err = run(["verify", SITE, tmp_path / "notes.txt", "--no-fly", "--output-dir", tmp_path / "o"], capsys)
     assert code == 2 and "unknown subject type '.txt'" in one_error_line(err)
+
+
+@pytest.mark.parametrize("fmt", ["qgc", "waypoints", "geojson"])
+def test_a_waypoint_on_the_map_s_corner_exports_and_reads_back_on_the_map(tmp_path, capsys, site, fmt):
+    # the latitude's rounding may put it a centimetre off the map: it is read back onto the edge
+    x0, x1, y0, y1 = site.terrain.extent
+    corner = [x0, y1, site.terrain.height_at(x0, y1) + 150.0]
+    inside = [x0 + 500.0, y1 - 500.0, site.terrain.height_at(x0 + 500.0, y1 - 500.0) + 150.0]
+    (tmp_path / "edge.json").write_text(json.dumps({"waypoints": [inside, corner]}))
+    out = tmp_path / f"edge.{ {'qgc': 'plan', 'waypoints': 'waypoints', 'geojson': 'geojson'}[fmt] }"
+    code, printed, err = run(["export", SITE, tmp_path / "edge.json", "--format", fmt, "--output", out], capsys)
+    assert code in (0, 1) and "outside" not in err, err
+    back = load_subject(out, site).points
+    assert site.terrain.contains(back[:, 0], back[:, 1]).all()
+    np.testing.assert_allclose(back[-1, :2], corner[:2], atol=0.02)

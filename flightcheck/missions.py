@@ -67,21 +67,21 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
+from flightcheck.trajectory import MAX_CLOCK
 from planner.errors import InputError
 from planner.files import atomic_write_text, parse_json, read_head, read_text
 from planner.geo import require_lonlat_geojson
-from flightcheck.trajectory import MAX_CLOCK
 from planner.scenario import MAX_MAGNITUDE
 from planner.threats import Threat
 from planner.zones import Zone
 
 __all__ = [
     "FLOWN_COMMANDS",
+    "FORMAT_OF_SUFFIX",
     "GLOBAL_FRAMES",
     "INCLUSION_CIRCLE_VERTICES",
     "Mission",
     "SKIPPED_COMMANDS",
-    "FORMAT_OF_SUFFIX",
     "TRACK_TOPICS",
     "fence_zones",
     "flown_path",
@@ -313,11 +313,10 @@ ROUNDING_ON_MAP = 0.02
 def _on_map(terrain, xy) -> tuple[float, float]:
     """``xy`` (m), moved onto the map's edge when it is off the map by no more than :data:`ROUNDING_ON_MAP`."""
     x, y = xy
-    if terrain is None:
+    if terrain is None or not terrain.distance_off_map(x, y) <= ROUNDING_ON_MAP:
         return x, y
     x0, x1, y0, y1 = terrain.extent
-    ex, ey = min(max(x, x0), x1), min(max(y, y0), y1)
-    return (ex, ey) if math.hypot(ex - x, ey - y) <= ROUNDING_ON_MAP else (x, y)
+    return min(max(x, x0), x1), min(max(y, y0), y1)
 
 
 def _fly(items: list[_Item], home, frame, terrain, src: str, no_home: str = "the file gives no home position"):
@@ -1282,7 +1281,7 @@ def _format_of(path) -> str:
     suffix = Path(path).suffix.lower()
     if suffix not in FORMAT_OF_SUFFIX:
         raise InputError(f"{path}: unknown export format {suffix or '(no suffix)'}; expected .plan, .waypoints, "
-                         f".geojson or .kml")
+                         f".geojson (or .json) or .kml")
     return FORMAT_OF_SUFFIX[suffix]
 
 

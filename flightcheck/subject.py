@@ -111,10 +111,8 @@ MAX_OFF_MAP = 100_000.0
 
 def _near_the_site(subject: Subject, scenario) -> None:
     """InputError for a point more than :data:`MAX_OFF_MAP` outside the map; nearer ones are verdicts (``map``)."""
-    x0, x1, y0, y1 = scenario.terrain.extent
     P = np.asarray(subject.points, dtype=float)
-    off = np.hypot(np.maximum(0.0, np.maximum(x0 - P[:, 0], P[:, 0] - x1)),
-                   np.maximum(0.0, np.maximum(y0 - P[:, 1], P[:, 1] - y1)))
+    off = scenario.terrain.distance_off_map(P[:, 0], P[:, 1])
     if off.size and not np.all(off <= MAX_OFF_MAP):  # NaN fails too
         i = int(np.argmax(np.where(np.isfinite(off), off, np.inf)))
         raise InputError(f"{subject.source}: point {i} ({P[i, 0]:.6g}, {P[i, 1]:.6g}) is {off[i]:.6g} m outside the "

@@ -25,8 +25,8 @@ from flightcheck.seeds import run_seed, stable_hash, wind_seeds
 
 __all__ = [
     "BatchOutcome", "EQUAL_BUDGET", "FunctionRecord", "FunctionTask", "HISTORY_POINTS", "MANIFEST_FILE",
-    "MEASURED_FIELDS", "PAPER_ALGORITHMS", "PAPER_CASES", "PROTOCOLS", "PathTask", "RECORD_FORMAT", "RESULTS_FILE", "ResultStore",
-    "RunRecord", "STAGES", "Settings", "comparable", "default_workers", "function_grid", "path_grid",
+    "MEASURED_FIELDS", "PAPER_ALGORITHMS", "PAPER_CASES", "PROTOCOLS", "PathTask", "RECORD_FORMAT", "RESULTS_FILE",
+    "ResultStore", "RunRecord", "STAGES", "Settings", "comparable", "default_workers", "function_grid", "path_grid",
     "record_from_dict", "run_batch", "run_function_batch", "run_seed", "run_tasks", "stable_hash", "subsample",
     "wind_seeds",
 ]

@@ -10,8 +10,8 @@ from flightcheck.limits import check_turbulence
 from flightcheck.seeds import check_seed
 from planner.errors import InputError, check_positive_int
 
-__all__ = ["EQUAL_BUDGET", "FunctionTask", "PAPER_ALGORITHMS", "PAPER_CASES", "PROTOCOLS", "PathTask", "STAGES", "Settings",
-           "function_grid", "path_grid"]
+__all__ = ["EQUAL_BUDGET", "FunctionTask", "PAPER_ALGORITHMS", "PAPER_CASES", "PROTOCOLS", "PathTask", "STAGES",
+           "Settings", "function_grid", "path_grid"]
 
 STAGES = ("plan", "smooth", "fly")
 PROTOCOLS = ("paper", "budget")

@@ -175,7 +175,8 @@ def map_figure(scenario, tracks: dict[str, np.ndarray]):
                 text = f"T{k}: dome r = {th.radius:g} m; the {_legend_name(main_name)} track passes above its top"
         handles.append(Patch(facecolor=colour, edgecolor=colour, alpha=0.6, label=text))
     for k, zone in enumerate(getattr(scenario, "zones", ())):
-        handles.append(Patch(facecolor="none", edgecolor=F.COLOURS["zone"], hatch="//", label=F.fit_label(f"Z{k}: no-fly {zone.describe()}", 70)))
+        label = F.fit_label(f"Z{k}: no-fly {zone.describe()}", 70)
+        handles.append(Patch(facecolor="none", edgecolor=F.COLOURS["zone"], hatch="//", label=label))
     for name, p in tracks.items():
         style = dict(TRACK_STYLES.get(name, {}), **({"marker": "o", "ms": 3} if name == "plan" else {}))
         handles += ax.plot(p[:, 0], p[:, 1], label=name, **style)

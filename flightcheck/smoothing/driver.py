@@ -117,7 +117,7 @@ def _solve(setup: _Setup, n: int, margins: Margins, dense_geometry: bool, remain
     ref = initial_guess(setup.waypoints, speed, accel, n)
     wall = min(float(setup.ipopt_options.get("max_wall_time", 20.0)), max(remaining, 1.0))
     prob = build(setup.scenario, setup.planned, setup.surrogate, ref, setup.start, setup.goal, margins, setup.dt,
-                  dense_geometry, {**setup.ipopt_options, "max_wall_time": wall})
+                 dense_geometry, {**setup.ipopt_options, "max_wall_time": wall})
     x0 = start_point(prob, ref, warm)
     t0 = time.perf_counter()
     with _ctrl_c_kept():

@@ -28,9 +28,9 @@ from typing import Callable, Sequence
 from flightcheck.batch.runner import install_scenarios, run_task, warm_up
 from planner.errors import InputError
 
-__all__ = ["DASK_BACKLOG", "DASK_CONNECT_TIMEOUT", "DEFAULT_WORKER_WAIT", "START_METHOD_ENV", "check_scheduler",
-           "dask_executor", "default_workers", "die_with_parent", "local_executor", "run_tasks", "start_method",
-           "warm_scenario"]
+__all__ = ["DASK_BACKLOG", "DASK_CONNECT_TIMEOUT", "DEFAULT_WORKER_WAIT", "LOST_RESULT_RETRIES", "START_METHOD_ENV",
+           "check_scheduler", "dask_executor", "default_workers", "die_with_parent", "local_executor", "run_tasks",
+           "start_method", "warm_scenario"]
 
 #: Seconds to wait for a Dask scheduler to answer.
 DASK_CONNECT_TIMEOUT = 10.0
@@ -42,6 +42,9 @@ DASK_BACKLOG = 256
 _RECOUNT_SECONDS = 1.0
 #: Seconds a Dask batch waits for a run to end before it asks whether the cluster can still run it.
 _POLL_SECONDS = 2.0
+#: Times a task is submitted again after distributed's executor lost its finished result, before
+#: the batch ends as having lost a worker.
+LOST_RESULT_RETRIES = 3
 #: Environment variable that picks how local workers start (``fork`` or ``spawn``), overriding
 #: :func:`start_method`'s choice.
 START_METHOD_ENV = "FLIGHTCHECK_START_METHOD"
@@ -89,10 +92,12 @@ def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callabl
             on_records(task, run_task(task, todo.get(task), scenarios))
         return
     pending = iter(tasks)
+    again: list = []  # tasks whose result was lost on the way back, to run again first
+    lost_results: dict = {}
     running: dict = {}
 
     def submit_next() -> bool:
-        task = next(pending, None)
+        task = again.pop() if again else next(pending, None)
         if task is None:
             return False
         if code is None:
@@ -122,7 +127,11 @@ def run_tasks(executor: cf.Executor | None, tasks: Sequence, on_records: Callabl
                 except BaseException as exc:
                     if watch is not None and not isinstance(exc, (InputError, KeyboardInterrupt)):
                         watch.require_scheduler()
-                    if _worker_lost(exc):
+                    if _result_lost(exc) and lost_results.get(task, 0) < LOST_RESULT_RETRIES:
+                        lost_results[task] = lost_results.get(task, 0) + 1
+                        again.append(task)
+                        continue
+                    if _worker_lost(exc) or _result_lost(exc):
                         said = str(exc).strip().splitlines()[0] if str(exc).strip() else "no message"
                         raise InputError(f"a worker was lost mid-batch ({type(exc).__name__}: {said}); if it was "
                                          f"killed, ran out of memory or lost its node, the runs done so far are kept "
@@ -159,6 +168,20 @@ def _worker_lost(exc: BaseException) -> bool:
     from concurrent.futures.process import BrokenProcessPool
 
     return isinstance(exc, (cf.CancelledError, BrokenProcessPool)) or type(exc).__name__ == "KilledWorker"
+
+
+def _result_lost(exc: BaseException) -> bool:
+    """Whether distributed's ``concurrent.futures`` bridge failed on a run's outcome, not the run itself.
+
+    A run can finish and then have its result's worker leave (the cluster scaled down) before the
+    result is handed over: the Dask future's status is then "lost", which distributed's executor
+    (``distributed/cfexecutor.py``, 2024.9 to 2026.11 at least) takes for an error and fails to unpack.
+    The run's records never arrived, so the run is submitted again: its seed makes it the same run.
+    """
+    tb = exc.__traceback__
+    while tb is not None and tb.tb_next is not None:
+        tb = tb.tb_next
+    return tb is not None and tb.tb_frame.f_code.co_filename.replace("\\", "/").endswith("distributed/cfexecutor.py")
 
 
 def start_method() -> str:

@@ -456,6 +456,74 @@ def test_a_worker_lost_mid_batch_says_to_resume():
     assert isinstance(info.value.__cause__, BrokenProcessPool)  # shown with --debug
 
 
+def _as_distributed_executor_fails():
+    """The error distributed's executor sets when a finished run's future turns "lost" before it is handed over."""
+    import asyncio
+
+    from distributed import cfexecutor
+
+    class LostAfterItFinished:  # the run's records were gathered, then the worker holding them left
+        status = "lost"
+
+        async def _result(self, raiseit=True):
+            return ["record"]
+
+    async def cascade():
+        handed_over = cf.Future()
+        handed_over.set_running_or_notify_cancel()
+        await cfexecutor._cascade_future(LostAfterItFinished(), handed_over)
+        return handed_over.exception()
+
+    return asyncio.run(cascade())
+
+
+def test_a_run_whose_result_distributed_lost_on_the_way_back_is_run_again():
+    done, submitted = [], []
+
+    class LosesTheFirstResult(cf.Executor):
+        def submit(self, fn, *args):
+            submitted.append(args)
+            fut = cf.Future()
+            if len(submitted) == 1:
+                fut.set_exception(_as_distributed_executor_fails())
+            else:
+                fut.set_result(["record"])
+            return fut
+
+    batch.executor.run_tasks(LosesTheFirstResult(), ["a", "b"], lambda task, records: done.append(task), window=1)
+    assert sorted(done) == ["a", "b"] and len(submitted) == 3
+
+
+def test_a_run_whose_result_is_lost_every_time_ends_as_a_lost_worker():
+    submitted = []
+
+    class LosesEveryResult(cf.Executor):
+        def submit(self, fn, *args):
+            submitted.append(args)
+            fut = cf.Future()
+            fut.set_exception(_as_distributed_executor_fails())
+            return fut
+
+    with pytest.raises(InputError, match="a worker was lost mid-batch .*--resume goes on"):
+        batch.executor.run_tasks(LosesEveryResult(), ["a"], lambda task, records: None)
+    assert len(submitted) == 1 + batch.executor.LOST_RESULT_RETRIES
+
+
+def test_a_run_that_fails_in_its_own_code_is_not_run_again():
+    submitted = []
+
+    class Fails(cf.Executor):
+        def submit(self, fn, *args):
+            submitted.append(args)
+            fut = cf.Future()
+            fut.set_exception(ValueError("not enough values to unpack"))
+            return fut
+
+    with pytest.raises(ValueError, match="not enough values"):
+        batch.executor.run_tasks(Fails(), ["a"], lambda task, records: None)
+    assert len(submitted) == 1
+
+
 # ----------------------------------------------------------------------------- store and resume
 
 

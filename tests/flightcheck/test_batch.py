@@ -477,51 +477,41 @@ def _as_distributed_executor_fails():
     return asyncio.run(cascade())
 
 
+class _Scripted(cf.Executor):
+    """Runs nothing: the n-th submission (from 0) ends with ``outcome(n)``, an exception or the records."""
+
+    def __init__(self, outcome):
+        self.outcome, self.submitted = outcome, 0
+
+    def submit(self, fn, *args):
+        fut, result = cf.Future(), self.outcome(self.submitted)
+        self.submitted += 1
+        if isinstance(result, BaseException):
+            fut.set_exception(result)
+        else:
+            fut.set_result(result)
+        return fut
+
+
 def test_a_run_whose_result_distributed_lost_on_the_way_back_is_run_again():
-    done, submitted = [], []
-
-    class LosesTheFirstResult(cf.Executor):
-        def submit(self, fn, *args):
-            submitted.append(args)
-            fut = cf.Future()
-            if len(submitted) == 1:
-                fut.set_exception(_as_distributed_executor_fails())
-            else:
-                fut.set_result(["record"])
-            return fut
-
-    batch.executor.run_tasks(LosesTheFirstResult(), ["a", "b"], lambda task, records: done.append(task), window=1)
-    assert sorted(done) == ["a", "b"] and len(submitted) == 3
+    done = []
+    executor = _Scripted(lambda n: _as_distributed_executor_fails() if n == 0 else ["record"])
+    batch.executor.run_tasks(executor, ["a", "b"], lambda task, records: done.append(task), window=1)
+    assert sorted(done) == ["a", "b"] and executor.submitted == 3
 
 
 def test_a_run_whose_result_is_lost_every_time_ends_as_a_lost_worker():
-    submitted = []
-
-    class LosesEveryResult(cf.Executor):
-        def submit(self, fn, *args):
-            submitted.append(args)
-            fut = cf.Future()
-            fut.set_exception(_as_distributed_executor_fails())
-            return fut
-
+    executor = _Scripted(lambda n: _as_distributed_executor_fails())
     with pytest.raises(InputError, match="a worker was lost mid-batch .*--resume goes on"):
-        batch.executor.run_tasks(LosesEveryResult(), ["a"], lambda task, records: None)
-    assert len(submitted) == 1 + batch.executor.LOST_RESULT_RETRIES
+        batch.executor.run_tasks(executor, ["a"], lambda task, records: None)
+    assert executor.submitted == 1 + batch.executor.LOST_RESULT_RETRIES
 
 
 def test_a_run_that_fails_in_its_own_code_is_not_run_again():
-    submitted = []
-
-    class Fails(cf.Executor):
-        def submit(self, fn, *args):
-            submitted.append(args)
-            fut = cf.Future()
-            fut.set_exception(ValueError("not enough values to unpack"))
-            return fut
-
+    executor = _Scripted(lambda n: ValueError("not enough values to unpack"))
     with pytest.raises(ValueError, match="not enough values"):
-        batch.executor.run_tasks(Fails(), ["a"], lambda task, records: None)
-    assert len(submitted) == 1
+        batch.executor.run_tasks(executor, ["a"], lambda task, records: None)
+    assert executor.submitted == 1
 
 
 # ----------------------------------------------------------------------------- store and resume

@@ -1395,7 +1395,7 @@ def _read_ulog(path: Path, frame):
         if topic not in by_name:
             continue
         data = by_name[topic].data
-        got = _ulog_positions(topic, data)
+        got = _ulog_positions(path, topic, data)
         if got is None:
             continue
         ts, lat, lon, alt = got
@@ -1415,16 +1415,33 @@ def _read_ulog(path: Path, frame):
         if len(ts) < 2:
             raise InputError(f"{path}: topic {topic} has {len(ts)} valid position sample at distinct times; a track "
                              f"needs at least 2")
-        t = (ts - ts[0]).astype(np.float64) * 1e-6
+        t = (ts - ts[0]).astype(np.float64) * 1e-6  # unsigned and sorted: no difference wraps
+        if t[-1] > MAX_CLOCK:
+            raise InputError(f"{path}: topic {topic} spans {t[-1]:.3g} s; ULog timestamps are µs since boot, and a "
+                             f"flight log spans at most {MAX_CLOCK:g} s")
         return t, _track_points(path, frame, lat, lon, alt, f"topic {topic}")
     raise InputError(f"{path}: no position topic in this ULog; looked for {', '.join(TRACK_TOPICS)}")
 
 
-def _ulog_positions(topic: str, data: dict):
+def _ulog_timestamps(path: Path, topic: str, raw: np.ndarray) -> np.ndarray:
+    """A topic's ``timestamp`` field as uint64 µs: PX4 writes uint64; any other type must hold such values."""
+    if raw.dtype.kind == "u":
+        return raw.astype(np.uint64)
+    if raw.dtype.kind in "if":
+        bad = ~(np.isfinite(raw) & (raw >= 0) & (raw < 2.0 ** 64) & (raw == np.floor(raw)))
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise InputError(f"{path}: topic {topic} sample {i} has timestamp {raw[i].item()!r}; ULog timestamps are whole "
+                             f"µs since boot, 0 or more")
+        return raw.astype(np.uint64)
+    raise InputError(f"{path}: topic {topic}'s timestamp field is of type {raw.dtype}; ULog timestamps are uint64 µs")
+
+
+def _ulog_positions(path: Path, topic: str, data: dict):
     """``(timestamp µs, lat deg, lon deg, alt m AMSL)`` of one topic's fields, or None without them."""
     if "timestamp" not in data:
         return None
-    ts = data["timestamp"].astype(np.int64)
+    ts = _ulog_timestamps(path, topic, data["timestamp"])
     if topic == "vehicle_global_position" and {"lat", "lon", "alt"} <= data.keys():
         return ts, data["lat"].astype(float), data["lon"].astype(float), data["alt"].astype(float)
     if {"latitude_deg", "longitude_deg", "altitude_msl_m"} <= data.keys():

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from planner.errors import InputError
 
-__all__ = ["FunctionRecord", "RECORD_FORMAT", "MEASURED_FIELDS", "RunRecord", "record_from_dict"]
+__all__ = ["FunctionRecord", "MAX_MEASURE", "MEASURED_FIELDS", "RECORD_FORMAT", "RunRecord", "record_from_dict"]
 
 #: Version of the record layout in ``results.jsonl``.
 RECORD_FORMAT = 3
@@ -240,11 +240,74 @@ def record_from_dict(d: dict, kind: str, where: str = "results.jsonl") -> RunRec
     for name, value in body.items():
         if not _of_type(value, _ANNOTATIONS[cls][name]):
             raise InputError(f"{where}: field {name!r} must be {_ANNOTATIONS[cls][name]}, got {value!r:.40}")
+        expected = _content_problem(name, value)
+        if expected is not None:
+            raise InputError(f"{where}: field {name!r} must be {expected}, got {_shown(value)}; the file was edited "
+                             f"or damaged")
+    if len(body.get("history", ())) != len(body.get("history_nfev", ())):
+        raise InputError(f"{where}: fields 'history' and 'history_nfev' must be as long as each other; the file was "
+                         f"edited or damaged")
     try:
         body["key"] = tuple(body["key"])
         return cls(**body)
     except (KeyError, TypeError) as exc:
         raise InputError(f"{where}: not a {kind} record ({exc})") from None
+
+
+#: Largest magnitude of a number a record measures (metres, seconds, bytes, costs, counts): more is
+#: a damaged file, and statistics over the records cannot overflow. Seeds are identifiers, not bounded.
+MAX_MEASURE = 1e15
+_SEEDS = frozenset({"seed", "wind_seed", "gust_seed"})
+
+
+def _shown(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:39] + "…"
+
+
+def _measure(v, none: bool = False) -> bool:
+    """Whether ``v`` is a number a record may hold: finite, at most :data:`MAX_MEASURE` (or None if ``none``)."""
+    if v is None:
+        return none
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    return -MAX_MEASURE <= v <= MAX_MEASURE  # false for NaN; an int of any size compares exactly
+
+
+def _seed_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
+def _content_problem(name: str, value) -> str | None:
+    """What field ``name`` should hold when ``value`` (of the right JSON type) is not it, else None."""
+    if value is None or isinstance(value, (str, bool)):
+        return None
+    if name == "key":
+        ok = bool(value) and all(v is None or isinstance(v, str) or _measure(v) for v in value)
+        return None if ok else "a list of names, counts and nulls"
+    if name in _SEEDS:
+        if isinstance(value, dict):  # a seed sequence (flightcheck.seeds.seed_doc)
+            entropy, spawn_key = value.get("entropy"), value.get("spawn_key")
+            ok = (set(value) == {"entropy", "spawn_key"} and isinstance(spawn_key, list)
+                  and all(map(_seed_int, spawn_key))
+                  and (_seed_int(entropy) or isinstance(entropy, list) and all(map(_seed_int, entropy))))
+            return None if ok else "a seed sequence {entropy, spawn_key} of non-negative integers"
+        ok = all(map(_seed_int, value)) if isinstance(value, list) else _seed_int(value)
+        return None if ok else "a non-negative integer seed"
+    if name == "waypoints":
+        ok = len(value) >= 2 and all(isinstance(p, list) and len(p) == 3 and all(map(_measure, p)) for p in value)
+        return None if ok else "a list of at least two [x, y, z] points, m"
+    if name == "wind":
+        return None if len(value) == 3 and all(map(_measure, value)) else "[east, north, up], m/s"
+    if name == "history_nfev":
+        ok = bool(value) and all(isinstance(v, int) and _measure(v) and v >= 0 for v in value)
+        return None if ok else "a non-empty list of evaluation counts"
+    if name in ("history", "terms"):
+        ok = bool(value) and all(_measure(v, none=True) for v in value)
+        return None if ok else f"a non-empty list of numbers of magnitude at most {MAX_MEASURE:g} (or null)"
+    if isinstance(value, (int, float)):
+        return None if _measure(value) else f"a finite number of magnitude at most {MAX_MEASURE:g}"
+    return None
 
 
 #: JSON types of each annotation a record field has (``int`` accepts no bool; ``float`` accepts an int).

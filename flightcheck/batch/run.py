@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import errno
-import json
 import math
 import os
 import time
@@ -135,14 +134,14 @@ def _run(tasks, kind: str, out: Path, manifest: dict, *, workers, scheduler, wor
          scenarios=None) -> tuple:
     """Run the ``tasks`` of a batch into ``out`` (held by :func:`_batch_folder`): ``(records, computed, skipped, wall)``."""
     algorithms = manifest["algorithms"]
-    check_manifest(out, manifest, resume)
+    recorded_manifest = check_manifest(out, manifest, resume)
     # every session that added records, and the code it ran: a resumed batch may mix versions
-    manifest["sessions"] = _earlier_sessions(out) if resume else []
-    atomic_write_json(out / MANIFEST_FILE, manifest)
+    manifest["sessions"] = list(recorded_manifest.get("sessions", [])) if recorded_manifest else []
     store = ResultStore(out / RESULTS_FILE, kind)
     recorded = {}
-    for rec in store.load(repair=True):
+    for rec in store.load(repair=True):  # read, and refused if damaged, before the manifest is written again
         recorded.setdefault(rec.key, rec)  # a key is never written twice; keep the first if it were
+    atomic_write_json(out / MANIFEST_FILE, manifest)
     todo_tasks, todo = [], {}
     for task in tasks:
         missing = frozenset(k for k in task.keys() if k not in recorded)
@@ -193,16 +192,6 @@ def _run(tasks, kind: str, out: Path, manifest: dict, *, workers, scheduler, wor
         atomic_write_json(out / MANIFEST_FILE, manifest)
     records = [recorded[k] for task in tasks for k in task.keys() if k in recorded]
     return records, len(todo_tasks), skipped, wall
-
-
-def _earlier_sessions(out: Path) -> list:
-    """The ``sessions`` a folder's ``batch.json`` records (none for a batch from before they were)."""
-    try:
-        old = json.loads((out / MANIFEST_FILE).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return []
-    sessions = old.get("sessions") if isinstance(old, dict) else None
-    return [e for e in sessions if isinstance(e, dict)] if isinstance(sessions, list) else []
 
 
 def code_digest(root: Path | None = None) -> str:

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
+import stat
 import time
 from pathlib import Path
 from typing import Iterable
@@ -12,7 +14,7 @@ from typing import Iterable
 from flightcheck.batch.records import record_from_dict
 from planner.errors import InputError
 
-__all__ = ["MANIFEST_FILE", "RESULTS_FILE", "ResultStore", "check_manifest"]
+__all__ = ["MANIFEST_FILE", "RESULTS_FILE", "ResultStore", "check_manifest", "read_json_file", "read_manifest"]
 
 RESULTS_FILE = "results.jsonl"
 MANIFEST_FILE = "batch.json"
@@ -53,7 +55,12 @@ class ResultStore:
         """Every complete record in the file, in file order (RunRecord or FunctionRecord)."""
         if not self.path.exists():
             return []
-        data = self.path.read_bytes()
+        try:
+            if not stat.S_ISREG(self.path.stat().st_mode):
+                raise InputError(f"{self.path}: not a regular file; results.jsonl is a file this package writes")
+            data = self.path.read_bytes()
+        except OSError as exc:
+            raise InputError(f"{self.path}: cannot read ({exc.strerror or exc})") from None
         end = data.rfind(b"\n") + 1  # bytes up to and including the last newline
         records = []
         for number, line in enumerate(data[:end].split(b"\n")[:-1], start=1):
@@ -61,9 +68,10 @@ class ResultStore:
                 continue
             where = f"{self.path}: line {number}"
             try:
-                doc = json.loads(line)
-            except ValueError as exc:
-                raise InputError(f"{where} is not a result record ({exc}); the file was edited or damaged") from None
+                doc = json.loads(line, parse_constant=_not_json_number)
+            except (ValueError, RecursionError) as exc:
+                said = "nested too deep" if isinstance(exc, RecursionError) else exc
+                raise InputError(f"{where} is not a result record ({said}); the file was edited or damaged") from None
             if not isinstance(doc, dict):
                 raise InputError(f"{where} is not a result record (a JSON {type(doc).__name__}); the file was "
                                  f"edited or damaged")
@@ -80,30 +88,44 @@ class ResultStore:
         text = "".join(json.dumps(r.to_dict(), allow_nan=False, separators=(",", ":")) + "\n" for r in records)
         if not text:
             return
-        if self._fh is None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._fh = open(self.path, "a", encoding="utf-8", newline="\n")
-        self._fh.write(text)
-        self._fh.flush()
+        with self._writing():
+            if self._fh is None:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                self._fh = open(self.path, "a", encoding="utf-8", newline="\n")
+            self._fh.write(text)
+            self._fh.flush()
         self._dirty = True
         if time.monotonic() - self._synced >= self.sync_interval:
             self.sync()
 
+    @contextlib.contextmanager
+    def _writing(self):
+        """An OSError (a full disk, a quota, an I/O error) as one :class:`InputError` line naming the file."""
+        try:
+            yield
+        except OSError as exc:
+            raise InputError(f"{self.path}: cannot write ({exc.strerror or exc}); the runs recorded before are kept "
+                             f"and --resume goes on from them once there is room") from None
+
     def sync(self) -> None:
         """fsync what was appended to the disk."""
         if self._fh is not None and self._dirty:
-            os.fsync(self._fh.fileno())
+            with self._writing():
+                os.fsync(self._fh.fileno())
             self._dirty = False
             self._synced = time.monotonic()
 
     def close(self) -> None:
         """fsync and close the file (appending later opens it again)."""
         if self._fh is not None:
-            try:
-                self.sync()
-            finally:
-                self._fh.close()
-                self._fh = None
+            fh, self._fh = self._fh, None
+            with self._writing():
+                try:
+                    if self._dirty:
+                        os.fsync(fh.fileno())
+                        self._dirty = False
+                finally:
+                    fh.close()
 
     def __enter__(self):
         return self
@@ -121,28 +143,94 @@ _UNRECORDED = {
 }
 
 
-def check_manifest(out: Path, manifest: dict, resume: bool) -> None:
-    """Refuse to mix batches: a folder with results needs ``resume`` and the same settings."""
+def _not_json_number(constant: str):
+    raise ValueError(f"{constant} is not a JSON number")
+
+
+def read_json_file(path: Path, what: str):
+    """The JSON document in ``path``, read as this package writes it: NaN and Infinity refused (``allow_nan=False``).
+
+    An :class:`InputError` naming ``path`` for a file that is not a regular file (a FIFO or
+    ``/dev/zero`` would never end), not UTF-8 JSON, or nested too deep to parse.
+    """
+    try:
+        if not stat.S_ISREG(path.stat().st_mode):
+            raise InputError(f"{path}: not a regular file; {what} is a file this package writes")
+        return json.loads(path.read_text(encoding="utf-8"), parse_constant=_not_json_number)
+    except (OSError, ValueError, RecursionError) as exc:
+        said = "nested too deep" if isinstance(exc, RecursionError) else getattr(exc, "strerror", None) or exc
+        raise InputError(f"{path}: not readable as JSON ({said}); restore it or use a new --output-dir") from None
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def read_manifest(path: Path) -> dict:
+    """A folder's ``batch.json``, with what a resume reads of it checked: one :class:`InputError` line naming the key.
+
+    ``kind`` a string; ``settings`` an object whose ``wind_speed`` (older batches) is a number;
+    ``scenario_sha256`` an object of strings; ``sessions`` a list of objects of JSON scalars,
+    ``code`` a string and ``computed`` a count.
+    """
+    doc = read_json_file(path, "batch.json")
+
+    def refuse(key: str, expected: str, value) -> InputError:
+        return InputError(f"{path}: {key} must be {expected}, got {json.dumps(value)[:40]}; restore the file or use a "
+                          f"new --output-dir")
+
+    if not isinstance(doc, dict):
+        raise InputError(f"{path}: not a batch manifest (expected a JSON object with kind and settings); restore it "
+                         f"or use a new --output-dir")
+    if not isinstance(doc.get("kind"), str):
+        raise refuse("kind", "a string", doc.get("kind"))
+    settings = doc.get("settings", {})
+    if not isinstance(settings, dict):
+        raise refuse("settings", "an object", settings)
+    if not (settings.get("wind_speed") is None or _is_number(settings["wind_speed"])):
+        raise refuse("settings.wind_speed", "a number of m/s", settings["wind_speed"])
+    digests = doc.get("scenario_sha256", {})
+    if not isinstance(digests, dict):
+        raise refuse("scenario_sha256", "an object of scenario names to digests", digests)
+    for name, digest in digests.items():
+        if not isinstance(digest, str):
+            raise refuse(f"scenario_sha256.{name}", "a hex digest", digest)
+    sessions = doc.get("sessions", [])
+    if not isinstance(sessions, list):
+        raise refuse("sessions", "a list", sessions)
+    for i, session in enumerate(sessions):
+        if not isinstance(session, dict):
+            raise refuse(f"sessions[{i}]", "an object", session)
+        for key, value in session.items():
+            if not (value is None or isinstance(value, (str, int, float))):
+                raise refuse(f"sessions[{i}].{key}", "a string, a number or null", value)
+        if not isinstance(session.get("code", ""), str):
+            raise refuse(f"sessions[{i}].code", "a code digest (a string)", session["code"])
+        computed = session.get("computed", 0)
+        if not (_is_number(computed) and computed == int(computed) and computed >= 0):
+            raise refuse(f"sessions[{i}].computed", "a count of runs", computed)
+    return doc
+
+
+def check_manifest(out: Path, manifest: dict, resume: bool) -> dict | None:
+    """Refuse to mix batches: a folder with results needs ``resume`` and the same settings.
+
+    Returns the folder's manifest as recorded (:func:`read_manifest`) when resuming, else None.
+    """
     path = out / MANIFEST_FILE
     results = out / RESULTS_FILE
     if not resume:
         if results.exists() and results.stat().st_size > 0:
             raise InputError(f"{results} already holds results: pass --resume to continue that batch, "
                              f"or choose another --output-dir")
-        return
+        return None
     if not path.exists():
         if results.exists() and results.stat().st_size > 0:
             raise InputError(f"{path} is missing: cannot tell how {results} was made; use a new --output-dir")
-        return
-    try:
-        old = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{path}: not readable as JSON ({exc})") from None
-    if not isinstance(old, dict) or not isinstance(old.get("settings", {}), dict):
-        raise InputError(f"{path}: not a batch manifest (expected a JSON object with kind and settings); restore it "
-                         f"or use a new --output-dir")
-    if old.get("kind") != manifest["kind"]:
-        raise InputError(f"{path}: this folder holds a {old.get('kind')!r} batch, not a {manifest['kind']!r} one")
+        return None
+    old = read_manifest(path)
+    if old["kind"] != manifest["kind"]:
+        raise InputError(f"{path}: this folder holds a {old['kind']!r} batch, not a {manifest['kind']!r} one")
     recorded = old.get("settings", {})
     for key, value in manifest["settings"].items():
         before = recorded[key] if key in recorded else _UNRECORDED.get(key, lambda _: None)(recorded)
@@ -155,3 +243,4 @@ def check_manifest(out: Path, manifest: dict, resume: bool) -> None:
             raise InputError(f"{path}: the recorded runs of {name} were made from another version of its file "
                              f"({manifest['scenarios'][name]}: sha256 {before[:12]}…, now {digest[:12]}…); resume "
                              f"with that file or use a new --output-dir")
+    return old

@@ -2,6 +2,7 @@
 
 import concurrent.futures as cf
 import json
+import math
 import os
 import signal
 import subprocess
@@ -645,6 +646,100 @@ def test_resume_names_a_damaged_manifest_or_record_as_bad_input(tmp_path):
     results.write_text("\n".join([json.dumps(first), *lines[1:]]) + "\n")
     with pytest.raises(InputError, match="line 1: field 'cost' must be float \\| None, got 'abc'"):
         small_batch(tmp_path, resume=True, workers=1)
+
+
+@pytest.fixture(scope="module")
+def finished_folder(tmp_path_factory):
+    out = tmp_path_factory.mktemp("finished")
+    small_batch(out, workers=1)
+    return out
+
+
+def _edit_manifest(doc):
+    yield "settings.wind_speed must be a number of m/s, got \\[1\\]", {**doc, "settings": {
+        **{k: v for k, v in doc["settings"].items() if k != "wind"}, "wind_speed": [1]}}
+    yield "scenario_sha256 must be an object of scenario names to digests", {**doc, "scenario_sha256": [1]}
+    name = next(iter(doc["scenario_sha256"]))
+    yield f"scenario_sha256.{name} must be a hex digest, got 5", {**doc, "scenario_sha256": {name: 5}}
+    yield "kind must be a string, got 3", {**doc, "kind": 3}
+    session = doc["sessions"][0]
+    yield "sessions must be a list", {**doc, "sessions": "x"}
+    yield "sessions\\[1\\] must be an object", {**doc, "sessions": [session, 7]}
+    yield "sessions\\[0\\].code must be a string, a number or null", {**doc, "sessions": [{**session, "code": ["x"]}]}
+    yield "sessions\\[0\\].code must be a code digest", {**doc, "sessions": [{**session, "code": 12}]}
+    yield "sessions\\[0\\].computed must be a count of runs, got \"4\"", {**doc, "sessions": [{**session, "computed": "4"}]}
+    yield "not readable as JSON \\(NaN is not a JSON number\\)", {**doc, "sessions": [{**session, "numpy": math.nan}]}
+
+
+def _edit_record(rec):
+    yield "field 'key' must be a list of names, counts and nulls", {**rec, "key": [rec["key"][0], [0]]}
+    yield "field 'waypoints' must be a list of at least two \\[x, y, z\\] points", {**rec, "waypoints": [1.0, 2.0, 3.0]}
+    yield "field 'waypoints' must be", {**rec, "waypoints": [[1, 2, 3], [4, 5]]}
+    yield "field 'length' must be a finite number of magnitude at most 1e\\+15", {**rec, "length": 10**30}
+    yield "field 'avg_height' must be a finite number", {**rec, "avg_height": 1e300}
+    yield "field 'history_nfev' must be a non-empty list of evaluation counts", {**rec, "history_nfev": []}
+    yield "field 'history_nfev' must be a non-empty list", {**rec, "history_nfev": ["a"] * len(rec["history"])}
+    yield "fields 'history' and 'history_nfev' must be as long as each other", {**rec, "history": rec["history"] + [1.0]}
+    yield "field 'terms' must be a non-empty list of numbers", {**rec, "terms": ["x"]}
+    yield "field 'seed' must be a non-negative integer seed", {**rec, "seed": -1}
+    yield "is not a result record \\(NaN is not a JSON number\\)", {**rec, "cost": math.nan}
+
+
+@pytest.mark.parametrize("case", range(10))
+def test_resume_names_the_damaged_key_of_a_manifest_and_leaves_the_folder_as_it_was(finished_folder, tmp_path, case):
+    import shutil
+
+    out = tmp_path / "out"
+    shutil.copytree(finished_folder, out)
+    match, doc = list(_edit_manifest(json.loads((out / "batch.json").read_text())))[case]
+    (out / "batch.json").write_text(json.dumps(doc))
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    with pytest.raises(InputError, match=f"batch.json: {match}") as info:
+        small_batch(out, resume=True, workers=1)
+    assert "\n" not in str(info.value)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+@pytest.mark.parametrize("case", range(11))
+def test_resume_names_the_damaged_field_of_a_record_and_leaves_the_folder_as_it_was(finished_folder, tmp_path, case):
+    import shutil
+
+    out = tmp_path / "out"
+    shutil.copytree(finished_folder, out)
+    lines = (out / "results.jsonl").read_text().splitlines()
+    match, doc = list(_edit_record(json.loads(lines[1])))[case]
+    (out / "results.jsonl").write_text("\n".join([lines[0], json.dumps(doc), *lines[2:]]) + "\n")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    with pytest.raises(InputError, match=f"results.jsonl: line 2:? ?{match}") as info:
+        small_batch(out, resume=True, workers=1)
+    assert "\n" not in str(info.value)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_resume_refuses_a_line_nested_too_deep_and_a_results_file_that_never_ends(finished_folder, tmp_path):
+    import shutil
+
+    out = tmp_path / "out"
+    shutil.copytree(finished_folder, out)
+    results = out / "results.jsonl"
+    kept = results.read_bytes()
+    results.write_bytes(b"[" * 100_000 + b"\n" + kept)
+    with pytest.raises(InputError, match="results.jsonl: line 1 is not a result record \\(nested too deep\\)"):
+        small_batch(out, resume=True, workers=1)
+    results.unlink()
+    results.symlink_to("/dev/zero")
+    with pytest.raises(InputError, match="results.jsonl: not a regular file"):
+        small_batch(out, resume=True, workers=1)
+
+
+def test_a_results_file_that_cannot_be_written_ends_the_batch_with_one_line(tmp_path, monkeypatch):
+    def on_a_full_disk(path, *args, **kwargs):  # /dev/full: every write fails with ENOSPC
+        return open("/dev/full", *args, **kwargs)
+
+    monkeypatch.setattr(batch.store, "open", on_a_full_disk, raising=False)
+    with pytest.raises(InputError, match=r"results.jsonl: cannot write \(No space left on device\); the runs "
+                                         r"recorded before are kept and --resume goes on"):
+        small_batch(tmp_path / "out", workers=1)
 
 
 def test_resume_refuses_a_scenario_file_edited_since(tmp_path):

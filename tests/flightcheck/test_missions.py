@@ -3,6 +3,7 @@
 import json
 import math
 import struct
+import warnings
 import xml.etree.ElementTree as ET
 from types import SimpleNamespace
 
@@ -649,6 +650,43 @@ def test_ulog_falls_back_to_the_gps_topics(tmp_path, topic):
     path.write_bytes(ulog_bytes({topic: (new, [(9_000_000 + k, *r, 3) for k, r in enumerate(TRACK)])}))
     t, p = read_track(path, FRAME)
     np.testing.assert_allclose(p, expected_track(), atol=1e-6)
+
+
+def test_ulog_timestamps_past_two_to_the_63_are_read_unsigned(tmp_path):
+    start = 2**63 - 150_000  # int64 would wrap between the second and the third sample
+    rows = [(start + 100_000 * k, round(lat * 1e7), round(lon * 1e7), round(alt * 1e3), 3)
+            for k, (lat, lon, alt) in enumerate(TRACK)]
+    path = tmp_path / "late.ulg"
+    path.write_bytes(ulog_bytes({"vehicle_gps_position": (GPS_INT_FIELDS, rows)}))
+    t, _ = read_track(path, FRAME)
+    np.testing.assert_allclose(t, [0.0, 0.1, 0.2, 0.3], atol=1e-12)
+
+
+@pytest.mark.parametrize("bad, match", [(float("nan"), r"sample \d has timestamp nan"),
+                                        (-1.0, r"sample \d has timestamp -1\.0"),
+                                        (0.5, r"sample \d has timestamp 0\.5")])
+def test_ulog_timestamps_that_are_not_whole_microseconds_are_one_line(tmp_path, bad, match):
+    fields = [("double", "timestamp"), *GPS_INT_FIELDS[1:]]
+    rows = [(1e6 + 1e5 * k, round(lat * 1e7), round(lon * 1e7), round(alt * 1e3), 3)
+            for k, (lat, lon, alt) in enumerate(TRACK)]
+    rows[1] = (bad, *rows[1][1:])
+    path = tmp_path / "odd.ulg"
+    path.write_bytes(ulog_bytes({"vehicle_gps_position": (fields, rows)}))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # nothing on stderr beside the one line
+        with pytest.raises(InputError, match=f"topic vehicle_gps_position {match}; ULog timestamps are whole") as e:
+            read_track(path, FRAME)
+    assert one_line(e).startswith(str(path))
+
+
+def test_ulog_spanning_longer_than_any_clock_is_one_line(tmp_path):
+    rows = [(t, round(lat * 1e7), round(lon * 1e7), round(alt * 1e3), 3)
+            for t, (lat, lon, alt) in zip([1_000_000, 2_000_000, 2**64 - 2, 2**64 - 1], TRACK)]
+    path = tmp_path / "long.ulg"
+    path.write_bytes(ulog_bytes({"vehicle_gps_position": (GPS_INT_FIELDS, rows)}))
+    with pytest.raises(InputError, match=r"topic vehicle_gps_position spans 1\.84e\+13 s; ULog timestamps") as e:
+        read_track(path, FRAME)
+    one_line(e)
 
 
 def test_ulog_without_position_topics_is_one_line(tmp_path):

@@ -79,13 +79,13 @@ def envelope(name: str = "quadx") -> Envelope:
     """
     from planner.errors import InputError
 
-    ref = resources.files("aircraft").joinpath("envelopes", f"{name}.toml")
-    if not ref.is_file():
-        shipped = sorted(p.name[:-5] for p in resources.files("aircraft").joinpath("envelopes").iterdir()
-                         if p.name.endswith(".toml"))
-        raise InputError(f"unknown aircraft '{name}'; expected one of {', '.join(shipped)} (an envelope file in "
+    folder = resources.files("aircraft").joinpath("envelopes")
+    shipped = sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+    if name not in shipped:  # a name, never a path: "../x" or a 300-character name is unknown, not a file error
+        shown = name if len(name) <= 40 else name[:39] + "…"
+        raise InputError(f"unknown aircraft {shown!r}; expected one of {', '.join(shipped)} (an envelope file in "
                          f"aircraft/envelopes/)")
-    return read_envelope(str(ref))
+    return read_envelope(str(folder.joinpath(f"{name}.toml")))
 
 
 def read_envelope(path) -> Envelope:

@@ -486,6 +486,8 @@ _OUTPUTS = {
 _INPUTS = {"smooth": "plan", "fly": "trajectory", "export": "plan", "verify": "subject"}
 #: The files a batch or a function study writes in its folder (besides figures/).
 _BATCH_FILES = ("batch.json", "results.jsonl", "summary.csv", "summary.json", "report.md", "report.html")
+#: The folder of a batch report's figures (flightcheck.reporting.batch.FIGURES_DIR, which imports matplotlib).
+_FIGURES_DIR = "figures"
 
 
 def _check_outputs(args) -> None:
@@ -514,6 +516,13 @@ def _check_outputs(args) -> None:
         from flightcheck.pipeline import OUTPUT_FILES
 
         targets = [path / name for name in (OUTPUT_FILES if args.command in ("check", "verify") else _BATCH_FILES)]
+        if args.command in ("batch", "functions"):
+            figures = path / _FIGURES_DIR
+            if (figures.exists() or figures.is_symlink()) and not figures.is_dir():
+                raise InputError(f"{figures}: is not a folder, where {args.command} writes its figures; remove it or "
+                                 f"choose another {option}")
+            if figures.is_dir():
+                targets += sorted(figures.glob("*.png"))
         for target in targets:
             if target.is_dir():
                 raise InputError(f"{target}: is a folder where {args.command} writes a file; remove it or choose "

@@ -91,6 +91,11 @@ BAD = {
     "goal in threat": (WORLD + "\n[[threats]]\ncenter = [900.0, 900.0, 0.0]\nradius = 100.0\n", "inside threat"),
     "bad encoding": (WORLD + "\n[planning]\nencoding = 'polar'\n", "[planning].encoding"),
     "unknown aircraft": (WORLD + "\n[flight]\naircraft = 'hexa'\n", "[flight].aircraft: unknown aircraft 'hexa'"),
+    # a name, not a path: no envelope file elsewhere on disk is read, and no file-name error
+    "aircraft as a path": (WORLD + "\n[flight]\naircraft = '../envelopes/quadx'\n",
+                           "[flight].aircraft: unknown aircraft '../envelopes/quadx'; expected one of"),
+    "aircraft name too long": (WORLD + "\n[flight]\naircraft = '" + "q" * 300 + "'\n",
+                               "[flight].aircraft: unknown aircraft '" + "q" * 39 + "…'"),
 }
 
 
@@ -103,6 +108,26 @@ def test_bad_scenarios_exit_2_with_one_line(capsys, tmp_path, case):
     assert err.count("\n") == 1 and "Traceback" not in err
     assert needle in err
     assert path.name in err
+
+
+@pytest.mark.parametrize("command", ["batch", "functions"])
+def test_a_batch_whose_figures_cannot_be_written_is_refused_before_any_run(capsys, tmp_path, command):
+    from flightcheck import cli
+    from flightcheck.reporting.batch import FIGURES_DIR
+
+    assert cli._FIGURES_DIR == FIGURES_DIR
+    args = (["batch", "paper-case1", "--runs", "1", "--iterations", "2"] if command == "batch" else
+            ["functions", "--runs", "1", "--iterations", "2"])
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / FIGURES_DIR).write_text("a file where the figures go")
+    code, _, err = run(capsys, *args, "--output-dir", str(out))
+    assert code == 2 and err.count("\n") == 1 and "is not a folder, where" in err
+    (out / FIGURES_DIR).unlink()
+    (out / FIGURES_DIR / "fig7_cost_boxplots.png").mkdir(parents=True)
+    code, _, err = run(capsys, *args, "--output-dir", str(out))
+    assert code == 2 and err.count("\n") == 1 and "fig7_cost_boxplots.png: is a folder where" in err
+    assert sorted(p.name for p in out.iterdir()) == [FIGURES_DIR]
 
 
 def test_a_batch_refuses_an_unknown_aircraft_before_it_writes_anything(capsys, tmp_path):

@@ -66,7 +66,8 @@ def test_a_format_1_path_record_drops_the_old_flight_seed():
             "seed": 5, "pop_size": 30, "iterations": 200, "max_nfev": None, "cost": 0.6, "feasible": True,
             "n_violations": 0, "violation": None, "nfev": 100, "nit": 10, "time": 0.1, "peak_mem_bytes": None,
             "length": 1300.0, "avg_height": 60.0, "terms": [1, 0.3, 0.1], "min_clearance": 30.0,
-            "min_threat_margin": 5.0, "waypoints": [], "history": [], "history_nfev": [], "passed": True,
+            "min_threat_margin": 5.0, "waypoints": [[0.0, 0.0, 50.0], [900.0, 900.0, 60.0]], "history": [1.0],
+            "history_nfev": [30], "passed": True,
             "wind_sample": 0, "flight_seed": 123}
     rec = record_from_dict(line, "paths")
     assert isinstance(rec, RunRecord) and rec.wind_sample == 0 and rec.gust_seed is None
@@ -84,7 +85,8 @@ def test_a_format_2_path_record_reads_its_list_seeds_as_format_3_writes_them():
             "protocol": "paper", "seed": 5, "pop_size": 30, "iterations": 200, "max_nfev": None, "cost": 0.6,
             "feasible": True, "n_violations": 0, "violation": None, "nfev": 100, "nit": 10, "time": 0.1,
             "peak_mem_bytes": None, "length": 1300.0, "avg_height": 60.0, "terms": [1, 0.3, 0.1],
-            "min_clearance": 30.0, "min_threat_margin": 5.0, "waypoints": [], "history": [], "history_nfev": [],
+            "min_clearance": 30.0, "min_threat_margin": 5.0, "waypoints": [[0.0, 0.0, 50.0], [900.0, 900.0, 60.0]],
+            "history": [1.0], "history_nfev": [30],
             "passed": True, "wind_sample": 0, "wind_seed": [123, [4, 0]], "gust_seed": [123, [4, 1]]}
     rec = record_from_dict(line, "paths")
     assert rec.wind_seed == {"entropy": 123, "spawn_key": [4, 0]} and rec.gust_seed == {"entropy": 123, "spawn_key": [4, 1]}

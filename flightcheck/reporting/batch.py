@@ -175,7 +175,7 @@ def fig_best_paths_3d(scenarios, cells, algorithms, protocols):
 
 def _log_if_wide(ax, values):
     v = np.asarray([x for x in values if x is not None and math.isfinite(x) and x > 0])
-    if v.size and v.max() / v.min() > 20:
+    if v.size and v.max() > 20 * v.min():  # not a ratio: a tiny positive minimum would overflow it
         ax.set_yscale("log")
 
 

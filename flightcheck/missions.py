@@ -80,6 +80,7 @@ __all__ = [
     "FORMAT_OF_SUFFIX",
     "GLOBAL_FRAMES",
     "INCLUSION_CIRCLE_VERTICES",
+    "MIN_FENCE_RADIUS",
     "Mission",
     "SKIPPED_COMMANDS",
     "TRACK_TOPICS",
@@ -180,6 +181,8 @@ _INT_FRAMES = (5, 6, 11)
 
 #: Vertices of the polygon inscribed in an inclusion circle (every edge inside the circle).
 INCLUSION_CIRCLE_VERTICES = 72
+#: Smallest geofence circle read, m: a smaller one's ring collapses to a point once projected.
+MIN_FENCE_RADIUS = 0.01
 
 #: QGroundControl's ``AltitudeMode`` of a SimpleItem (QGroundControlQmlGlobal::AltMode): 1 relative
 #: to home, 2 AMSL, 3 above terrain calculated by the ground station (sent as AMSL, frame 0),
@@ -676,8 +679,8 @@ def _read_fence(fence, src, frame, terrain, extent, home, no_home):
         incl = _key(circ, "inclusion", src, where, bool, "true or false")
         c = _key(circ, "circle", src, where, dict, "an object")
         radius = _number(_key(c, "radius", src, f"{where}.circle", float, "a number"), src, f"{where}.circle.radius")
-        if not radius > 0:
-            raise InputError(f"{src}: {where}.circle.radius must be a positive number of metres, got {radius:g}")
+        if not radius >= MIN_FENCE_RADIUS:
+            raise InputError(f"{src}: {where}.circle.radius must be at least {MIN_FENCE_RADIUS:g} m, got {radius:g}")
         if circ.get("homeCentered") is True:
             if home is None:
                 raise InputError(f"{src}: {where} is centred on home, but {no_home}")

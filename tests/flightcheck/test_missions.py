@@ -465,6 +465,16 @@ def test_terrain_frame_without_a_dem_is_refused(tmp_path):
     one_line(e)
 
 
+@pytest.mark.parametrize("radius", [0.0, -5.0, 1e-20, 1e-300])
+def test_a_fence_circle_too_small_to_project_is_one_line_naming_its_key(tmp_path, radius):
+    fence = {"version": 2, "polygons": [], "circles": [
+        {"circle": {"center": [46.497, 8.206], "radius": radius}, "inclusion": False, "version": 1}]}
+    path = write_doc(tmp_path, plan_doc([item(22, 3, *WAYPOINTS[0][:2], 30.0)], fence=fence))
+    with pytest.raises(InputError, match=r"geoFence.circles\[0\].circle.radius must be at least 0.01 m") as e:
+        read_qgc_plan(path, FRAME, plane_terrain())
+    assert one_line(e).startswith(str(path))
+
+
 def test_old_geofence_and_inclusion_without_extent_are_refused(tmp_path):
     old = plan_doc([item(22, 3, *WAYPOINTS[0])], fence={"version": 1, "polygon": []})
     with pytest.raises(InputError, match="geoFence.version is 1; expected 2"):

@@ -77,13 +77,12 @@ def envelope(name: str = "quadx") -> Envelope:
         value that is not a positive finite number (a tilt in (0, 90) degrees, a reserve in
         [0, 1)).
     """
-    from planner.errors import InputError
+    from planner.errors import InputError, short_repr
 
     folder = resources.files("aircraft").joinpath("envelopes")
     shipped = sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
     if name not in shipped:  # a name, never a path: "../x" or a 300-character name is unknown, not a file error
-        shown = name if len(name) <= 40 else name[:39] + "…"
-        raise InputError(f"unknown aircraft {shown!r}; expected one of {', '.join(shipped)} (an envelope file in "
+        raise InputError(f"unknown aircraft {short_repr(name, 40)}; expected one of {', '.join(shipped)} (an envelope file in "
                          f"aircraft/envelopes/)")
     return read_envelope(str(folder.joinpath(f"{name}.toml")))
 

@@ -17,6 +17,12 @@ def where(source: str | None, key: str) -> str:
     return f"{source}: {key}" if source else key
 
 
+def short_repr(value, limit: int = 80) -> str:
+    """``repr(value)``, cut to ``limit`` characters: a message quoting a bad value stays one readable line."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def check_positive_int(name: str, value: object, *, allow_none: bool = False) -> int | None:
     """``value`` as an int if it is an integer > 0 (or None, with ``allow_none``), else an InputError naming ``name``."""
     import numbers

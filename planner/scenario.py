@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from planner.constraints import point_problems_and_keys
-from planner.errors import InputError
+from planner.errors import InputError, short_repr
 from planner.geo import Frame
 from planner.terrain import HEIGHT_UNIT_NAMES, Peak, Terrain, load_dem, peaks_terrain
 from planner.threats import SHAPES, Threat, ThreatArrays, finite_real
@@ -294,7 +294,7 @@ class TomlReader:
         self.source = source
 
     def fail(self, key: str, expected: str, got=None) -> InputError:
-        tail = "" if got is None else f", got {_short(got)}"
+        tail = "" if got is None else f", got {short_repr(got)}"
         return InputError(f"{self.source}: {key} {expected}{tail}")
 
     def closed(self, table: dict, prefix: str, allowed: set[str]) -> None:
@@ -383,12 +383,6 @@ def _real(v) -> bool:
 def _key(k: str) -> str:
     """A key as TOML writes it: bare when it can be, else quoted (control characters escaped: one line)."""
     return k if k and all(c.isascii() and (c.isalnum() or c in "_-") for c in k) else json.dumps(k)
-
-
-def _short(value, limit: int = 80) -> str:
-    """``repr(value)``, cut to ``limit`` characters (a message stays one readable line)."""
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def parse_toml(raw: bytes, source: str) -> dict:

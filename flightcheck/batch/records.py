@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from planner.errors import InputError
+from planner.errors import InputError, short_repr
 
 __all__ = ["FunctionRecord", "MAX_MEASURE", "MEASURED_FIELDS", "RECORD_FORMAT", "RunRecord", "record_from_dict"]
 
@@ -242,7 +242,7 @@ def record_from_dict(d: dict, kind: str, where: str = "results.jsonl") -> RunRec
             raise InputError(f"{where}: field {name!r} must be {_ANNOTATIONS[cls][name]}, got {value!r:.40}")
         expected = _content_problem(name, value)
         if expected is not None:
-            raise InputError(f"{where}: field {name!r} must be {expected}, got {_shown(value)}; the file was edited "
+            raise InputError(f"{where}: field {name!r} must be {expected}, got {short_repr(value, 40)}; the file was edited "
                              f"or damaged")
     if len(body.get("history", ())) != len(body.get("history_nfev", ())):
         raise InputError(f"{where}: fields 'history' and 'history_nfev' must be as long as each other; the file was "
@@ -258,11 +258,6 @@ def record_from_dict(d: dict, kind: str, where: str = "results.jsonl") -> RunRec
 #: a damaged file, and statistics over the records cannot overflow. Seeds are identifiers, not bounded.
 MAX_MEASURE = 1e15
 _SEEDS = frozenset({"seed", "wind_seed", "gust_seed"})
-
-
-def _shown(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 40 else text[:39] + "…"
 
 
 def _measure(v, none: bool = False) -> bool:

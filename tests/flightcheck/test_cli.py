@@ -95,7 +95,7 @@ BAD = {
     "aircraft as a path": (WORLD + "\n[flight]\naircraft = '../envelopes/quadx'\n",
                            "[flight].aircraft: unknown aircraft '../envelopes/quadx'; expected one of"),
     "aircraft name too long": (WORLD + "\n[flight]\naircraft = '" + "q" * 300 + "'\n",
-                               "[flight].aircraft: unknown aircraft '" + "q" * 39 + "…'"),
+                               "[flight].aircraft: unknown aircraft '" + "q" * 36 + "...;"),
 }
 
 

@@ -13,8 +13,9 @@ from typing import Iterable
 
 from flightcheck.batch.records import record_from_dict
 from planner.errors import InputError
+from planner.files import parse_json, read_text
 
-__all__ = ["MANIFEST_FILE", "RESULTS_FILE", "ResultStore", "check_manifest", "read_json_file", "read_manifest"]
+__all__ = ["MANIFEST_FILE", "RESULTS_FILE", "ResultStore", "check_manifest", "read_manifest"]
 
 RESULTS_FILE = "results.jsonl"
 MANIFEST_FILE = "batch.json"
@@ -55,10 +56,9 @@ class ResultStore:
         """Every complete record in the file, in file order (RunRecord or FunctionRecord)."""
         if not self.path.exists():
             return []
+        _require_regular_file(self.path)
         try:
-            if not stat.S_ISREG(self.path.stat().st_mode):
-                raise InputError(f"{self.path}: not a regular file; results.jsonl is a file this package writes")
-            data = self.path.read_bytes()
+            data = self.path.read_bytes()  # not read_text's 256 MiB bound: a large batch's records may pass it
         except OSError as exc:
             raise InputError(f"{self.path}: cannot read ({exc.strerror or exc})") from None
         end = data.rfind(b"\n") + 1  # bytes up to and including the last newline
@@ -68,7 +68,7 @@ class ResultStore:
                 continue
             where = f"{self.path}: line {number}"
             try:
-                doc = json.loads(line, parse_constant=_not_json_number)
+                doc = json.loads(line)  # a NaN is refused with its field, by record_from_dict
             except (ValueError, RecursionError) as exc:
                 said = "nested too deep" if isinstance(exc, RecursionError) else exc
                 raise InputError(f"{where} is not a result record ({said}); the file was edited or damaged") from None
@@ -143,23 +143,14 @@ _UNRECORDED = {
 }
 
 
-def _not_json_number(constant: str):
-    raise ValueError(f"{constant} is not a JSON number")
-
-
-def read_json_file(path: Path, what: str):
-    """The JSON document in ``path``, read as this package writes it: NaN and Infinity refused (``allow_nan=False``).
-
-    An :class:`InputError` naming ``path`` for a file that is not a regular file (a FIFO or
-    ``/dev/zero`` would never end), not UTF-8 JSON, or nested too deep to parse.
-    """
+def _require_regular_file(path: Path) -> None:
+    """An :class:`InputError` unless ``path`` is a regular file: a FIFO or ``/dev/zero`` in a batch folder never ends."""
     try:
-        if not stat.S_ISREG(path.stat().st_mode):
-            raise InputError(f"{path}: not a regular file; {what} is a file this package writes")
-        return json.loads(path.read_text(encoding="utf-8"), parse_constant=_not_json_number)
-    except (OSError, ValueError, RecursionError) as exc:
-        said = "nested too deep" if isinstance(exc, RecursionError) else getattr(exc, "strerror", None) or exc
-        raise InputError(f"{path}: not readable as JSON ({said}); restore it or use a new --output-dir") from None
+        regular = stat.S_ISREG(path.stat().st_mode)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if not regular:
+        raise InputError(f"{path}: not a regular file; {path.name} is a file this package writes")
 
 
 def _is_number(v) -> bool:
@@ -173,7 +164,8 @@ def read_manifest(path: Path) -> dict:
     ``scenario_sha256`` an object of strings; ``sessions`` a list of objects of JSON scalars,
     ``code`` a string and ``computed`` a count.
     """
-    doc = read_json_file(path, "batch.json")
+    _require_regular_file(path)
+    doc = parse_json(read_text(path, "batch manifest"), str(path), "batch manifest")
 
     def refuse(key: str, expected: str, value) -> InputError:
         return InputError(f"{path}: {key} must be {expected}, got {json.dumps(value)[:40]}; restore the file or use a "
@@ -202,8 +194,8 @@ def read_manifest(path: Path) -> dict:
         if not isinstance(session, dict):
             raise refuse(f"sessions[{i}]", "an object", session)
         for key, value in session.items():
-            if not (value is None or isinstance(value, (str, int, float))):
-                raise refuse(f"sessions[{i}].{key}", "a string, a number or null", value)
+            if not (value is None or isinstance(value, (str, int)) or isinstance(value, float) and math.isfinite(value)):
+                raise refuse(f"sessions[{i}].{key}", "a string, a finite number or null", value)
         if not isinstance(session.get("code", ""), str):
             raise refuse(f"sessions[{i}].code", "a code digest (a string)", session["code"])
         computed = session.get("computed", 0)

@@ -665,10 +665,12 @@ def _edit_manifest(doc):
     session = doc["sessions"][0]
     yield "sessions must be a list", {**doc, "sessions": "x"}
     yield "sessions\\[1\\] must be an object", {**doc, "sessions": [session, 7]}
-    yield "sessions\\[0\\].code must be a string, a number or null", {**doc, "sessions": [{**session, "code": ["x"]}]}
+    yield "sessions\\[0\\].code must be a string, a finite number or null", {
+        **doc, "sessions": [{**session, "code": ["x"]}]}
     yield "sessions\\[0\\].code must be a code digest", {**doc, "sessions": [{**session, "code": 12}]}
     yield "sessions\\[0\\].computed must be a count of runs, got \"4\"", {**doc, "sessions": [{**session, "computed": "4"}]}
-    yield "not readable as JSON \\(NaN is not a JSON number\\)", {**doc, "sessions": [{**session, "numpy": math.nan}]}
+    yield "sessions\\[0\\].numpy must be a string, a finite number or null, got NaN", {
+        **doc, "sessions": [{**session, "numpy": math.nan}]}
 
 
 def _edit_record(rec):
@@ -682,7 +684,7 @@ def _edit_record(rec):
     yield "fields 'history' and 'history_nfev' must be as long as each other", {**rec, "history": rec["history"] + [1.0]}
     yield "field 'terms' must be a non-empty list of numbers", {**rec, "terms": ["x"]}
     yield "field 'seed' must be a non-negative integer seed", {**rec, "seed": -1}
-    yield "is not a result record \\(NaN is not a JSON number\\)", {**rec, "cost": math.nan}
+    yield "field 'cost' must be a finite number of magnitude at most 1e\\+15, got nan", {**rec, "cost": math.nan}
 
 
 @pytest.mark.parametrize("case", range(10))

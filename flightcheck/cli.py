@@ -486,8 +486,6 @@ _OUTPUTS = {
 _INPUTS = {"smooth": "plan", "fly": "trajectory", "export": "plan", "verify": "subject"}
 #: The files a batch or a function study writes in its folder (besides figures/).
 _BATCH_FILES = ("batch.json", "results.jsonl", "summary.csv", "summary.json", "report.md", "report.html")
-#: The folder of a batch report's figures (flightcheck.reporting.batch.FIGURES_DIR, which imports matplotlib).
-_FIGURES_DIR = "figures"
 
 
 def _check_outputs(args) -> None:
@@ -517,7 +515,9 @@ def _check_outputs(args) -> None:
 
         targets = [path / name for name in (OUTPUT_FILES if args.command in ("check", "verify") else _BATCH_FILES)]
         if args.command in ("batch", "functions"):
-            figures = path / _FIGURES_DIR
+            from flightcheck.reporting.batch import FIGURES_DIR  # matplotlib, which the batch's report imports anyway
+
+            figures = path / FIGURES_DIR
             if (figures.exists() or figures.is_symlink()) and not figures.is_dir():
                 raise InputError(f"{figures}: is not a folder, where {args.command} writes its figures; remove it or "
                                  f"choose another {option}")

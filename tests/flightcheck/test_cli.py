@@ -112,10 +112,8 @@ def test_bad_scenarios_exit_2_with_one_line(capsys, tmp_path, case):
 
 @pytest.mark.parametrize("command", ["batch", "functions"])
 def test_a_batch_whose_figures_cannot_be_written_is_refused_before_any_run(capsys, tmp_path, command):
-    from flightcheck import cli
     from flightcheck.reporting.batch import FIGURES_DIR
 
-    assert cli._FIGURES_DIR == FIGURES_DIR
     args = (["batch", "paper-case1", "--runs", "1", "--iterations", "2"] if command == "batch" else
             ["functions", "--runs", "1", "--iterations", "2"])
     out = tmp_path / "out"

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import math
 import os
+import platform
 from pathlib import Path
 
 import pytest
@@ -31,3 +33,54 @@ def golden(path: Path, key: str, value, *, indent: int = 2):
     if key not in data:
         pytest.fail(f"no golden value {key!r} in {path}; run with FLIGHTCHECK_REGEN_GOLDEN=1 to store it")
     return data[key]
+
+
+def arithmetic() -> str:
+    """Which vectorised maths numpy runs here: the machine and numpy's widest SIMD level.
+
+    numpy picks its ``sin``, ``cos``, ``exp`` and ``power`` loops by CPU at import, and the
+    AVX-512 ones differ from the others in the last bit of some results, so a flight (whose
+    follower and power model use them) is the same bits only between machines that agree on
+    this. The compiled kernels are strict IEEE arithmetic and do not depend on it.
+    """
+    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+
+    enabled = {name for name in __cpu_dispatch__ if __cpu_features__.get(name)}
+    machine = platform.machine()
+    if enabled & {"X86_V4", "AVX512_SKX", "AVX512F"}:
+        return f"{machine} avx512"
+    if enabled & {"X86_V3", "AVX2"}:
+        return f"{machine} avx2"
+    return f"{machine} {' '.join(sorted(enabled)) or 'baseline'}"
+
+
+def same_arithmetic(path: Path) -> bool:
+    """Whether this machine's :func:`arithmetic` is the one ``path``'s golden values were recorded with."""
+    return golden(path, "arithmetic", arithmetic()) == arithmetic()
+
+
+def assert_close(value, want, *, rel: float, where: str = "") -> None:
+    """``value == want`` with floats equal to ``rel`` and hash strings (``digests``) not compared.
+
+    For golden values recorded on a machine of another :func:`arithmetic`: numbers that went
+    through numpy's vectorised maths agree to far better than ``rel`` but not bit for bit, and
+    a digest of their bytes cannot say how far apart they are.
+    """
+    if isinstance(want, dict):
+        assert isinstance(value, dict) and value.keys() == want.keys(), f"{where}: keys {sorted(value)} != {sorted(want)}"
+        for key in want:
+            if key not in DIGESTS:
+                assert_close(value[key], want[key], rel=rel, where=f"{where}.{key}")
+    elif isinstance(want, list):
+        assert isinstance(value, list) and len(value) == len(want), f"{where}: {value!r} != {want!r}"
+        for i, (v, w) in enumerate(zip(value, want)):
+            assert_close(v, w, rel=rel, where=f"{where}[{i}]")
+    elif isinstance(want, float) and not isinstance(value, bool):
+        assert isinstance(value, (int, float)) and math.isclose(value, want, rel_tol=rel, abs_tol=rel), \
+            f"{where}: {value!r} != {want!r} within {rel:g}"
+    else:
+        assert value == want, f"{where}: {value!r} != {want!r}"
+
+
+#: The keys of golden dicts that hold a digest of float64 bytes.
+DIGESTS = frozenset({"plan_waypoints", "trajectory", "flight", "power"})

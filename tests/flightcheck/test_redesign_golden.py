@@ -5,6 +5,12 @@
 compares hashes of the float64 bytes, so one changed bit anywhere fails it. Regenerate only
 when a change of results is intended, and say so in the commit.
 
+Bit for bit holds between machines whose numpy runs the same vectorised maths (the file's
+``arithmetic``, :func:`tests.golden.arithmetic`; it was recorded on x86-64 with AVX-512). On
+any other the flights differ in their last bits (measured on this machine with numpy's AVX-512
+loops switched off: 2e-10 relative at most), so there the numbers are compared to 1e-6 and the
+digests are left out, rather than fail a fresh checkout on every laptop without AVX-512.
+
 Intended since: the electrical power model was re-fitted to bench data (``aircraft/power.py``),
 so ``power`` digests and energies were re-recorded; the flight dynamics digests (t, p, v,
 attitude, motors) are the pre-redesign tree's, bit for bit. The line encoding's decode was then
@@ -21,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.golden import golden, hint
+from tests.golden import arithmetic, assert_close, golden, hint, same_arithmetic
 
 GOLDEN = Path(__file__).parent / "golden" / "redesign.json"
 
@@ -39,7 +45,10 @@ def compare(key: str, value) -> None:
     want = golden(GOLDEN, key, value, indent=1)
     if isinstance(value, dict) and "metrics" in value:  # metrics added since were not recorded
         value = {**value, "metrics": {k: value["metrics"].get(k) for k in want["metrics"]}}
-    assert value == want, f"{key} {hint(GOLDEN)}"
+    if same_arithmetic(GOLDEN):
+        assert value == want, f"{key} {hint(GOLDEN)}"
+    else:
+        assert_close(value, want, rel=1e-6, where=f"{key} (on {arithmetic()}, recorded on another arithmetic)")
 
 
 def _check_entry(case: str, seed: int) -> dict:

@@ -152,8 +152,10 @@ def build_parser() -> argparse.ArgumentParser:
     vf.add_argument("scenario", help="built-in name or a scenario .toml file")
     vf.add_argument("subject", type=_path,
                     help="a mission (QGroundControl .plan, Mission Planner .waypoints, GeoJSON LineString), a plan.json, "
-                         "a trajectory CSV (t,x,y,z,vx,vy,vz), a flight.csv, a PX4 .ulg log, or a CSV of t and x,y,z "
-                         "or lat,lon,alt as flown")
+                         "a trajectory CSV (t,x,y,z,vx,vy,vz) or JSON (as smooth --output FILE.json writes it), a "
+                         "flight.csv, a PX4 .ulg log, or a CSV of t and x,y,z or lat,lon,alt as flown; a .plan or "
+                         "GeoJSON saved as .json, and a Mission Planner file whose first line is QGC WPL, are read "
+                         "by their content")
     vf.add_argument("--output-dir", type=_path, default=Path("flightcheck-out"),
                     help="where verdict.json, report.html and the trajectory and flight go")
     vf.add_argument("--no-fly", action="store_true",

@@ -20,19 +20,27 @@ def hint(path: Path) -> str:
             f"FLIGHTCHECK_REGEN_GOLDEN=1 and commit the diff of {path} saying why")
 
 
-def golden(path: Path, key: str, value, *, indent: int = 2):
+def golden(path: Path, key: str, value):
     """The stored golden value for ``key`` in ``path``; with ``FLIGHTCHECK_REGEN_GOLDEN=1``, store ``value`` first.
 
-    A key that is not stored fails the test (a golden file is never filled in silently).
+    A key that is not stored fails the test (a golden file is never filled in silently). A
+    regenerated file keeps its indentation, so its diff shows only the values that changed.
     """
-    data = json.loads(path.read_text()) if path.exists() else {}
+    text = path.read_text() if path.exists() else ""
+    data = json.loads(text) if text else {}
     if REGEN:
         data[key] = value
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(data, indent=indent, sort_keys=True) + "\n")
+        path.write_text(json.dumps(data, indent=_indent(text), sort_keys=True) + "\n")
     if key not in data:
         pytest.fail(f"no golden value {key!r} in {path}; run with FLIGHTCHECK_REGEN_GOLDEN=1 to store it")
     return data[key]
+
+
+def _indent(text: str) -> int:
+    """The indentation of a JSON file's first key (2 for a new file)."""
+    second = text.split("\n", 2)[1] if text.count("\n") >= 2 else ""
+    return (len(second) - len(second.lstrip(" "))) or 2
 
 
 def arithmetic() -> str:
@@ -55,8 +63,18 @@ def arithmetic() -> str:
 
 
 def same_arithmetic(path: Path) -> bool:
-    """Whether this machine's :func:`arithmetic` is the one ``path``'s golden values were recorded with."""
-    return golden(path, "arithmetic", arithmetic()) == arithmetic()
+    """Whether this machine's :func:`arithmetic` is the one ``path``'s golden values were recorded with.
+
+    Regenerating on a machine of another arithmetic is refused: the file would then hold values
+    of two machines under one name. (To move a file to another arithmetic, delete it and
+    regenerate every test that reads it.)
+    """
+    here = arithmetic()
+    stored = json.loads(path.read_text()).get("arithmetic") if path.exists() else None
+    if REGEN and stored is not None and stored != here:
+        pytest.fail(f"{path.name} was recorded on {stored}; this machine is {here}: regenerate it on a machine like the "
+                    f"one it was recorded on")
+    return golden(path, "arithmetic", here) == here
 
 
 def assert_close(value, want, *, rel: float, where: str = "") -> None:

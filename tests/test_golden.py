@@ -31,3 +31,25 @@ def test_anything_else_that_differs_fails(change):
     change(value)
     with pytest.raises(AssertionError):
         assert_close(value, want, rel=1e-6)
+
+
+def test_regenerating_keeps_the_file_s_indentation(tmp_path, monkeypatch):
+    import tests.golden as g
+
+    path = tmp_path / "g.json"
+    path.write_text('{\n "a": 1.0,\n "b": [\n  2\n ]\n}\n')
+    monkeypatch.setattr(g, "REGEN", True)
+    assert g.golden(path, "a", 1.5) == 1.5
+    assert path.read_text() == '{\n "a": 1.5,\n "b": [\n  2\n ]\n}\n'
+
+
+def test_regenerating_on_another_arithmetic_is_refused(tmp_path, monkeypatch):
+    import tests.golden as g
+
+    path = tmp_path / "g.json"
+    path.write_text('{\n  "arithmetic": "vax fp"\n}\n')
+    assert not g.same_arithmetic(path)
+    monkeypatch.setattr(g, "REGEN", True)
+    with pytest.raises(pytest.fail.Exception, match="recorded on vax fp"):
+        g.same_arithmetic(path)
+    assert "vax fp" in path.read_text()

@@ -42,7 +42,7 @@ def digest(*arrays) -> str:
 
 
 def compare(key: str, value) -> None:
-    want = golden(GOLDEN, key, value, indent=1)
+    want = golden(GOLDEN, key, value)
     if isinstance(value, dict) and "metrics" in value:  # metrics added since were not recorded
         value = {**value, "metrics": {k: value["metrics"].get(k) for k in want["metrics"]}}
     if same_arithmetic(GOLDEN):

@@ -53,6 +53,8 @@ _KERNEL_FILES_OUTSIDE = tuple(f"{name.replace('.', '/')}.py" for name in KERNEL_
 AHEAD_OF_TIME_MODULE = "planner._kernels"
 _NOT_LOOKED = object()
 _ahead = _NOT_LOOKED
+#: Why :func:`ahead_of_time_module` found no module that serves (None when it found one).
+_why_not: str | None = None
 #: Seconds each kernel has spent running as Python in this process (see :func:`prefer_compiled`).
 _PYTHON_SECONDS: dict = {}
 #: Seconds of Python work that make loading or compiling a kernel worth it: importing numba and
@@ -223,17 +225,28 @@ def ahead_of_time_module():
 
     The module is compiled for the CPU of the host that installed it, as numba compiles on
     first use, so that both give the same bits; a host whose CPU differs (a cluster node sharing
-    the install) compiles just in time instead.
+    the install) compiles just in time instead. :func:`why_not_ahead_of_time` says which.
     """
-    global _ahead
+    global _ahead, _why_not
     if _ahead is _NOT_LOOKED:
+        _why_not = None
         try:
             module = importlib.import_module(AHEAD_OF_TIME_MODULE)
         except ImportError:
-            module = None
-        fits = module is not None and hasattr(module, _sources_marker()) and hasattr(module, _cpu_marker())
-        _ahead = module if fits else None
+            module, _why_not = None, "the install compiled none ahead of time (that needs a C compiler)"
+        else:
+            if not hasattr(module, _sources_marker()):
+                _why_not = "the planner's sources changed since the install (`pip install -e .` builds them again)"
+            elif not hasattr(module, _cpu_marker()):
+                _why_not = "the install compiled them for another CPU"
+        _ahead = module if _why_not is None else None
     return _ahead
+
+
+def why_not_ahead_of_time() -> str | None:
+    """Why the kernels compile just in time in this process (None when the install's module serves)."""
+    ahead_of_time_module()
+    return _why_not
 
 
 def _ahead_of_time_function(fn):
@@ -382,7 +395,8 @@ def warm_up(algorithm: str = "schho", progress=None, parallel: bool | None = Non
         both can compile beside the cost kernel).
     progress : callable, optional
         ``progress(text)`` is called once before compiling starts, when the kernels are not
-        cached yet (``"compiling numba kernels for planning with schho (once per install)"``), so a command
+        cached yet (``"compiling numba kernels for planning with schho, once, then cached: the planner's
+        sources changed since the install …"``), so a command
         can say why it pauses; not called when they are only loaded.
     parallel : bool, optional
         When compiling, compile the optimizers' kernels in a second Python process while this
@@ -402,7 +416,8 @@ def warm_up(algorithm: str = "schho", progress=None, parallel: bool | None = Non
     done = {name: kernels_cached(name) for name in names}
     cached = all(done.values())
     if not cached and progress is not None:
-        progress(f"compiling numba kernels for planning with {algorithm} (once per install)")
+        reason = why_not_ahead_of_time()
+        progress(f"compiling numba kernels for planning with {algorithm}, once, then cached" + (f": {reason}" if reason else ""))
     from planner import cost, optimizers
 
     classes = [optimizers.get(name) for name in names]  # an unknown name fails before any work

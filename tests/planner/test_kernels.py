@@ -249,12 +249,28 @@ def test_kernels_built_from_other_sources_or_for_another_cpu_are_not_used(monkey
     built.constraints___exact_kernel = lambda *args: None
     monkeypatch.setitem(sys.modules, _jit_cache.AHEAD_OF_TIME_MODULE, built)
     monkeypatch.setattr(_jit_cache, "_ahead", _jit_cache._NOT_LOOKED)
+    monkeypatch.setattr(_jit_cache, "_why_not", "left by an earlier look")
     if stale is None:
         assert _jit_cache.ahead_of_time_module() is built
         assert _jit_cache._ahead_of_time_function(constraints._exact_kernel) is built.constraints___exact_kernel
+        assert _jit_cache.why_not_ahead_of_time() is None
     else:
         assert _jit_cache.ahead_of_time_module() is None
         assert _jit_cache._ahead_of_time_function(constraints._exact_kernel) is None
+        # what the first plan's progress line says it compiles for
+        assert _jit_cache.why_not_ahead_of_time() == {
+            "_sources_marker": "the planner's sources changed since the install (`pip install -e .` builds them again)",
+            "_cpu_marker": "the install compiled them for another CPU"}[stale]
+
+
+def test_an_install_without_kernels_says_so(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, _jit_cache.AHEAD_OF_TIME_MODULE, None)  # import fails
+    monkeypatch.setattr(_jit_cache, "_ahead", _jit_cache._NOT_LOOKED)
+    monkeypatch.setattr(_jit_cache, "_why_not", None)
+    assert _jit_cache.ahead_of_time_module() is None
+    assert _jit_cache.why_not_ahead_of_time() == "the install compiled none ahead of time (that needs a C compiler)"
 
 
 @pytest.mark.slow

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from flightcheck.cli import main
+from planner.scenario import Scenario, builtin_names
 
 WORLD = """
 name = "t"
@@ -48,7 +49,15 @@ def write(tmp_path, text, name="s.toml"):
 def test_scenarios_lists_builtins(capsys):
     code, out, _ = run(capsys, "scenarios")
     assert code == 0
-    assert out.count("paper-case") == 4 and "radar" in out
+    listed = [line.split()[0] for line in out.splitlines()]
+    assert listed == builtin_names() and {"jacksboro", "paper-case1", "paper-case4"} <= set(listed)
+    assert all(len(line.split(maxsplit=1)) == 2 for line in out.splitlines())  # each with its description
+
+
+def test_every_builtin_scenario_loads_under_its_file_name():
+    # `flightcheck check NAME` finds the file NAME.toml; a different [scenario].name would report under another
+    for name in builtin_names():
+        assert Scenario.load(name).name == name, f"planner/cases/{name}.toml: its name must be {name!r}"
 
 
 def test_plan_writes_plan_json_and_exits_0(capsys, tmp_path):

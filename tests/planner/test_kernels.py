@@ -215,7 +215,10 @@ def test_every_kernel_a_plan_or_a_check_runs_from_python_compiles_at_install():
               encoding.line_waypoints}
     for name in optimizers.names():
         wanted.update(optimizers.get(name).kernels)
-    assert wanted <= exported, sorted(fn.__name__ for fn in wanted - exported)
+    missing = sorted(f"{fn.__module__}.{fn.__name__}" for fn in wanted - exported)
+    assert not missing, (f"{missing} would compile on first use, not at install: a kernel compiles at install when "
+                         "its module is in planner._jit_cache.KERNEL_MODULES and it has exactly one signature and no "
+                         "options (docs/developing.md)")
     assert len({_jit_cache.export_name(fn) for fn in exported}) == len(exported)
 
 

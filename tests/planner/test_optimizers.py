@@ -48,7 +48,9 @@ def golden(key: str, value: float) -> float:
 # ---------------------------------------------------------------- registry
 
 def test_names_sorted_and_complete():
-    assert names() == ["cmaes", "hho", "pso", "sca", "schho", "woa"]
+    assert names() == ["cmaes", "hho", "pso", "sca", "schho", "woa"], (
+        "the registry changed: a new optimizer is listed here, in `flightcheck plan --help` and the README "
+        "(docs/developing.md, adding an optimizer)")
 
 
 def test_registry_collision_raises():
@@ -85,7 +87,7 @@ def test_register_rejects_non_optimizer():
 
 
 def test_unknown_name_raises_input_error():
-    with pytest.raises(InputError, match=r"unknown algorithm 'foo'; expected one of cmaes, hho, pso, sca, schho, woa"):
+    with pytest.raises(InputError, match=rf"unknown algorithm 'foo'; expected one of {', '.join(names())}$"):
         get("foo")
     with pytest.raises(InputError):
         minimize(sphere, *box(2), algorithm="foo")

@@ -394,8 +394,9 @@ def verdict_document(scenario, result: CheckResult) -> dict:
                     "cell_size_m": scenario.terrain.cell_size, "resampled_from": scenario.terrain.resampled_from,
                     "exactness": scenario.terrain.grid_statement()},
         "frame": None if scenario.frame is None else {"crs": scenario.frame.crs, "name": scenario.frame.name},
-        "seeds": None if seeds is None else {"planner": seeds.planner, "wind": seed_doc(seeds.wind),
-                                             "gusts": seed_doc(seeds.gusts)},
+        # a verify plans nothing: its seed drew only the wind and the gusts
+        "seeds": None if seeds is None else {"planner": None if result.plan is None else seeds.planner,
+                                             "wind": seed_doc(seeds.wind), "gusts": seed_doc(seeds.gusts)},
         "gust_seed": None if seeds is None else seed_doc(seeds.gusts),
         "wind": None if result.wind is None else list(result.wind),
         "turbulence": result.turbulence,

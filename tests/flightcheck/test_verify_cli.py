@@ -91,6 +91,8 @@ def test_verify_flies_the_built_in_mission_and_writes_what_a_gcs_and_qgis_read(t
     assert code == 0, err
     doc = json.loads((tmp_path / "verdict.json").read_text())
     assert doc["stage"] == "flight" and {"plan", "trajectory", "flight"} <= set(doc["stages"])
+    # nothing was planned: the seed drew the gusts alone
+    assert doc["seeds"]["planner"] is None and doc["seeds"]["gusts"] == {"entropy": 1, "spawn_key": [1]}
     assert {row["constraint"] for row in doc["limits"]} >= {"clearance", "threat T0", "energy", "goal"}
     # flight.geojson as QGIS reads it: RFC 7946 LineString of [lon, lat, alt]
     gj = json.loads((tmp_path / "flight.geojson").read_text())

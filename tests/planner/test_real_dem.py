@@ -241,12 +241,16 @@ def test_a_grid_that_cannot_be_resampled_says_when_the_crs_is_made_for_another_p
 
     from planner.terrain import _outside_area_of_use
 
-    # a UTM 33N raster (15 E, 47 N) and the Swiss grid, defined for 5.96 to 10.49 E
+    # a UTM 33N raster (15 E, 47 N) and the Swiss grid, defined for about 6 to 10.5 E (PROJ's database
+    # has moved the bounds by 0.01 degree between releases: the message quotes the installed one)
     utm33 = CRS.from_user_input("EPSG:32633")
     where = (100, 100), from_origin(500_000.0, 5_202_000.0, 20.0, 20.0), utm33
     said = _outside_area_of_use(*where, Frame.of("EPSG:2056"))
     assert said.startswith("; the DEM is at 46.9") and "outside the area CH1903+ / LV95 is made for (" in said
-    assert "Switzerland: 5.96 to 10.49 E" in said and said.endswith("choose a CRS for the site, such as its UTM zone")
+    swiss = CRS.from_user_input("EPSG:2056").area_of_use
+    assert 5.9 < swiss.west < 6.0 and 10.4 < swiss.east < 10.6
+    assert f"Switzerland: {swiss.west:g} to {swiss.east:g} E" in said
+    assert said.endswith("choose a CRS for the site, such as its UTM zone")
     assert _outside_area_of_use(*where, Frame.of("EPSG:32633")) == ""
 
 

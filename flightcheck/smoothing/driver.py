@@ -82,9 +82,10 @@ def _ctrl_c_kept():
     """Raise the Ctrl-C that arrives during an IPOPT solve once the solve returns.
 
     CasADi stops the solve at Ctrl-C but catches the KeyboardInterrupt itself and reports a
-    failed solve, which the driver would repair and go on from. Off the main thread (a Dask
-    worker's) signals are not delivered, and a process that handles Ctrl-C its own way (a batch
-    worker ignores it) keeps its handler: nothing is changed.
+    failed solve, which the driver would repair and go on from; on Python 3.13 the call raises
+    a ``SystemError`` instead (CasADi 3.8.2), which is the same Ctrl-C. Off the main thread (a
+    Dask worker's) signals are not delivered, and a process that handles Ctrl-C its own way (a
+    batch worker ignores it) keeps its handler: nothing is changed.
     """
     if (threading.current_thread() is not threading.main_thread()
             or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
@@ -99,6 +100,9 @@ def _ctrl_c_kept():
     previous = signal.signal(signal.SIGINT, on_interrupt)
     try:
         yield
+    except SystemError:
+        if not pressed:
+            raise
     finally:
         signal.signal(signal.SIGINT, previous)
     if pressed:

@@ -377,6 +377,26 @@ def test_a_ctrl_c_during_an_ipopt_solve_is_raised_when_the_solve_returns():
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
+def test_a_ctrl_c_that_casadi_turns_into_a_system_error_is_still_a_ctrl_c():
+    import os
+    import signal
+
+    from flightcheck.smoothing.driver import _ctrl_c_kept
+
+    # what CasADi 3.8.2 does on Python 3.13: the interrupted call raises SystemError from the KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt):
+        with _ctrl_c_kept():
+            try:
+                os.kill(os.getpid(), signal.SIGINT)
+            except KeyboardInterrupt as exc:
+                raise SystemError("<built-in function Function_call> returned a result with an exception set") from exc
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # a SystemError with no Ctrl-C behind it is a bug, and stays one
+    with pytest.raises(SystemError):
+        with _ctrl_c_kept():
+            raise SystemError("something else")
+
+
 def test_a_process_that_ignores_ctrl_c_keeps_ignoring_it_during_a_solve():
     import os
     import signal

@@ -59,7 +59,8 @@ class Simulator:
     Parameters
     ----------
     scenario : Scenario
-        Its terrain gives the ground under the start (:attr:`ground0`); the caller sets it under the vehicle as it flies (:attr:`set_ground`).
+        Its terrain gives the ground under the start (:attr:`ground0`); the caller sets the ground
+        under the vehicle as it flies (:attr:`set_ground`).
     start : tuple of 3 floats
         Start position ``(x, y, z)``, m, ENU (``z`` above the datum).
     heading : float

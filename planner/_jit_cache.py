@@ -233,7 +233,7 @@ def ahead_of_time_module():
         try:
             module = importlib.import_module(AHEAD_OF_TIME_MODULE)
         except ImportError:
-            module, _why_not = None, "the install compiled none ahead of time (that needs a C compiler)"
+            module, _why_not = None, "the install compiled none ahead of time (it needs a C compiler: see the install's warning)"
         else:
             if not hasattr(module, _sources_marker()):
                 _why_not = "the planner's sources changed since the install (`pip install -e .` builds them again)"

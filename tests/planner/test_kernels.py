@@ -273,7 +273,7 @@ def test_an_install_without_kernels_says_so(monkeypatch):
     monkeypatch.setattr(_jit_cache, "_ahead", _jit_cache._NOT_LOOKED)
     monkeypatch.setattr(_jit_cache, "_why_not", None)
     assert _jit_cache.ahead_of_time_module() is None
-    assert _jit_cache.why_not_ahead_of_time() == "the install compiled none ahead of time (that needs a C compiler)"
+    assert _jit_cache.why_not_ahead_of_time() == "the install compiled none ahead of time (it needs a C compiler: see the install's warning)"
 
 
 @pytest.mark.slow

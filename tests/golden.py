@@ -51,10 +51,12 @@ def arithmetic() -> str:
     follower and power model use them) is the same bits only between machines that agree on
     this. The compiled kernels are strict IEEE arithmetic and do not depend on it.
     """
-    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
-
-    enabled = {name for name in __cpu_dispatch__ if __cpu_features__.get(name)}
     machine = platform.machine()
+    try:  # numpy's own record of what it dispatches to (private: a numpy without it compares to rel)
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    except ImportError:
+        return f"{machine} unknown"
+    enabled = {name for name in __cpu_dispatch__ if __cpu_features__.get(name)}
     if enabled & {"X86_V4", "AVX512_SKX", "AVX512F"}:
         return f"{machine} avx512"
     if enabled & {"X86_V3", "AVX2"}:

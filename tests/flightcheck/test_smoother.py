@@ -354,7 +354,17 @@ def test_the_old_module_warns_and_still_exposes_smooth():
     assert old.smooth is smooth and old.read_plan is read_plan
 
 
-def test_a_ctrl_c_during_an_ipopt_solve_is_raised_when_the_solve_returns():
+@pytest.fixture
+def ctrl_c_as_at_a_terminal():
+    """Python's own Ctrl-C handler for the test: a suite started in the background inherits SIGINT ignored."""
+    import signal
+
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def test_a_ctrl_c_during_an_ipopt_solve_is_raised_when_the_solve_returns(ctrl_c_as_at_a_terminal):
     import os
     import signal
     import threading
@@ -377,7 +387,7 @@ def test_a_ctrl_c_during_an_ipopt_solve_is_raised_when_the_solve_returns():
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
-def test_a_ctrl_c_that_casadi_turns_into_a_system_error_is_still_a_ctrl_c():
+def test_a_ctrl_c_that_casadi_turns_into_a_system_error_is_still_a_ctrl_c(ctrl_c_as_at_a_terminal):
     import os
     import signal
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from flightcheck.trajectory import dict_columns, read_csv_columns, require_finite
-from planner.errors import InputError
+from planner.errors import InputError, short_repr
 from planner.files import atomic_write_text
 
 __all__ = ["COLUMNS", "UNITS", "Flight", "FlightEnd"]
@@ -212,7 +212,7 @@ class Flight:
         _check_samples(cols, source, "index", 0)
         wall = d.get("wall_time_s")
         if wall is not None and (isinstance(wall, bool) or not isinstance(wall, (int, float)) or abs(wall) > 1e300):
-            raise InputError(f"{source}: key 'wall_time_s' must be a number of seconds or null, got {wall!r:.40}")
+            raise InputError(f"{source}: key 'wall_time_s' must be a number of seconds or null, got {short_repr(wall, 40)}")
         end = d.get("end")
         return cls._from_columns(cols, FlightEnd.NOT_RECORDED if end is None else FlightEnd.of(end),
                                  str(d.get("message") or ""), math.nan if wall is None else float(wall))

@@ -233,7 +233,8 @@ def ahead_of_time_module():
         try:
             module = importlib.import_module(AHEAD_OF_TIME_MODULE)
         except ImportError:
-            module, _why_not = None, "the install compiled none ahead of time (it needs a C compiler: see the install's warning)"
+            module = None
+            _why_not = "the install compiled none ahead of time (it needs a C compiler: see the install's warning)"
         else:
             if not hasattr(module, _sources_marker()):
                 _why_not = "the planner's sources changed since the install (`pip install -e .` builds them again)"
@@ -417,7 +418,8 @@ def warm_up(algorithm: str = "schho", progress=None, parallel: bool | None = Non
     cached = all(done.values())
     if not cached and progress is not None:
         reason = why_not_ahead_of_time()
-        progress(f"compiling numba kernels for planning with {algorithm}, once, then cached" + (f": {reason}" if reason else ""))
+        progress(f"compiling numba kernels for planning with {algorithm}, once, then cached"
+                 + (f": {reason}" if reason else ""))
     from planner import cost, optimizers
 
     classes = [optimizers.get(name) for name in names]  # an unknown name fails before any work

@@ -74,9 +74,13 @@ def same_arithmetic(path: Path) -> bool:
     here = arithmetic()
     stored = json.loads(path.read_text()).get("arithmetic") if path.exists() else None
     if REGEN and stored is not None and stored != here:
-        pytest.fail(f"{path.name} was recorded on {stored}; this machine is {here}: regenerate it on a machine like the "
-                    f"one it was recorded on")
+        pytest.fail(f"{path.name} was recorded on {stored}; this machine is {here}: regenerate it on a machine "
+                    f"like the one it was recorded on")
     return golden(path, "arithmetic", here) == here
+
+
+#: The keys of golden dicts that hold a digest of float64 bytes.
+DIGESTS = frozenset({"plan_waypoints", "trajectory", "flight", "power"})
 
 
 def assert_close(value, want, *, rel: float, where: str = "") -> None:
@@ -87,7 +91,8 @@ def assert_close(value, want, *, rel: float, where: str = "") -> None:
     a digest of their bytes cannot say how far apart they are.
     """
     if isinstance(want, dict):
-        assert isinstance(value, dict) and value.keys() == want.keys(), f"{where}: keys {sorted(value)} != {sorted(want)}"
+        assert isinstance(value, dict) and value.keys() == want.keys(), \
+            f"{where}: keys {sorted(value)} != {sorted(want)}"
         for key in want:
             if key not in DIGESTS:
                 assert_close(value[key], want[key], rel=rel, where=f"{where}.{key}")
@@ -101,6 +106,3 @@ def assert_close(value, want, *, rel: float, where: str = "") -> None:
     else:
         assert value == want, f"{where}: {value!r} != {want!r}"
 
-
-#: The keys of golden dicts that hold a digest of float64 bytes.
-DIGESTS = frozenset({"plan_waypoints", "trajectory", "flight", "power"})

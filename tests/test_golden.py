@@ -13,7 +13,8 @@ def test_arithmetic_names_the_machine():
 
 def test_close_numbers_pass_and_digests_are_left_out():
     want = {"cost": 0.6135627851916434, "flight": "5eb2d67c4654ff5b5a4577d0", "rows": [[["a", 1], 2.5, True]]}
-    value = {"cost": 0.6135627851916434 * (1 + 2e-10), "flight": "925f9fea86d03df876652f3e", "rows": [[["a", 1], 2.5, True]]}
+    value = {"cost": 0.6135627851916434 * (1 + 2e-10), "flight": "925f9fea86d03df876652f3e",
+             "rows": [[["a", 1], 2.5, True]]}
     assert "flight" in DIGESTS
     assert_close(value, want, rel=1e-6)
 

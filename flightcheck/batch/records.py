@@ -239,7 +239,7 @@ def record_from_dict(d: dict, kind: str, where: str = "results.jsonl") -> RunRec
         raise InputError(f"{where}: unknown record field(s) {', '.join(sorted(unknown))} for a {kind} batch")
     for name, value in body.items():
         if not _of_type(value, _ANNOTATIONS[cls][name]):
-            raise InputError(f"{where}: field {name!r} must be {_ANNOTATIONS[cls][name]}, got {value!r:.40}")
+            raise InputError(f"{where}: field {name!r} must be {_ANNOTATIONS[cls][name]}, got {short_repr(value, 40)}")
         expected = _content_problem(name, value)
         if expected is not None:
             raise InputError(f"{where}: field {name!r} must be {expected}, got {short_repr(value, 40)}; the file was edited "

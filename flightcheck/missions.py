@@ -665,8 +665,9 @@ def _read_fence(fence, src, frame, terrain, extent, home, no_home):
         if len(vertices) < 3:
             raise InputError(f"{src}: {where}.polygon must have at least 3 [latitude, longitude] vertices, "
                              f"got {len(vertices)}")
-        ring = np.array([frame.point_xy(*_latlon_pair(v, src, f"{where}.polygon[{k}]"),
-                                        f"{src}: {where}.polygon[{k}]") for k, v in enumerate(vertices)])
+        latlon = np.array([_latlon_pair(v, src, f"{where}.polygon[{k}]") for k, v in enumerate(vertices)])
+        ring = np.array([frame.point_xy(lat, lon, f"{src}: {where}.polygon[{k}]") for k, (lat, lon) in enumerate(latlon)])
+        frame.check_vertices(latlon[:, 0], latlon[:, 1], f"{src}: {where}.polygon")
         name = f"{Path(src).name} {where}"
         if incl:
             inclusion.append(Zone((map_rect(ring, where), ring), name=f"{name} (outside the inclusion fence)"))
@@ -689,6 +690,7 @@ def _read_fence(fence, src, frame, terrain, extent, home, no_home):
             lat, lon = _latlon_pair(_key(c, "center", src, f"{where}.circle", list, "an array"), src,
                                     f"{where}.circle.center")
         cx, cy = frame.point_xy(lat, lon, f"{src}: {where}.circle.center")
+        frame.check_vertices([lat], [lon], f"{src}: {where}.circle.center")
         ring = _circle_ring(frame, lat, lon, radius, INCLUSION_CIRCLE_VERTICES)
         if not np.isfinite(ring).all():
             raise InputError(f"{src}: {where} cannot be projected into {frame.name or frame.crs}")
@@ -1128,6 +1130,10 @@ FENCE_SAME_DEG = 1e-7
 
 def _write_fence(frame, zones, circles, inclusion, src) -> dict:
     polygons, circle_docs = [], []
+    # the polygons written so far by their kind, vertex count and first vertex's cell of FENCE_SAME_DEG:
+    # a repeat's first vertex lies in the same cell or a neighbour, so a site's thousands of zones are
+    # not each compared with all the others
+    written: dict[tuple, list[np.ndarray]] = {}
 
     def ring_latlon(ring):
         la, lo = frame.to_latlon(ring[:, 0], ring[:, 1])
@@ -1145,10 +1151,14 @@ def _write_fence(frame, zones, circles, inclusion, src) -> dict:
         # (the same within 1e-7 degrees, about 1 cm: a vertex read back from a .plan has been through
         # the projection and back, which some datum shifts do to a millimetre)
         vertices = ring_latlon(np.asarray(ring))
-        for p in polygons:
-            if p["inclusion"] == inclusion and len(p["polygon"]) == len(vertices) and \
-                    np.max(np.abs(np.subtract(p["polygon"], vertices))) < FENCE_SAME_DEG:
-                return
+        v = np.array(vertices)
+        i, j = (int(c) for c in np.floor(v[0] / FENCE_SAME_DEG))
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                for other in written.get((inclusion, len(v), i + di, j + dj), ()):
+                    if np.max(np.abs(other - v)) < FENCE_SAME_DEG:
+                        return
+        written.setdefault((inclusion, len(v), i, j), []).append(v)
         polygons.append({"inclusion": inclusion, "polygon": vertices, "version": 1})
 
     for z in zones:

@@ -16,6 +16,9 @@ WGS84 = "EPSG:4326"
 
 #: Largest departure of a frame's scale factor from 1 at the site: a UTM zone is within 0.1 %.
 MAX_SCALE_ERROR = 0.01
+#: Farthest a polygon's vertex may lie from its first vertex, m (on the WGS 84 ellipsoid): its edges
+#: are straight lines in the frame, which over longer spans part from any line a ground station draws.
+MAX_POLYGON_SPAN = 1_000_000.0
 
 
 @dataclass(frozen=True)
@@ -110,20 +113,71 @@ class Frame:
         factor at the site is off by more than :data:`MAX_SCALE_ERROR` (Web Mercator away from the
         equator, a UTM zone far from its own) would misjudge them all.
         """
-        from pyproj import Proj
-
         lat, lon = self.to_latlon(x, y)
-        try:
-            f = Proj(self.crs).get_factors(float(lon), float(lat))
-            scale = max(f.meridional_scale, f.parallel_scale, key=lambda k: abs(k - 1.0))
-        except Exception:  # noqa: BLE001 - a CRS PROJ cannot give factors for is judged by the others' checks
+        stretch = self._stretch(lat, lon)
+        if stretch is None:
             return
+        scale = float(stretch[0]) + 1.0
         if math.isfinite(scale) and abs(scale - 1.0) > MAX_SCALE_ERROR:
             zone = Frame.utm(float(lat), float(lon)).crs
             raise InputError(f"{source}: {self.name or self.crs} stretches distances by {100 * (scale - 1.0):+.1f} % at "
                              f"the site (scale factor {scale:.4f}), and flightcheck measures lengths, radii and "
                              f"clearances in its metres; set [geo].crs = '{zone}' (the site's UTM or UPS zone: the DEM "
                              f"is resampled into it)")
+
+    def check_vertices(self, lat, lon, source: str) -> None:
+        """An :class:`InputError` naming ``source`` and a vertex unless the frame can draw the polygon.
+
+        A zone's or fence's edges are straight lines in the frame, judged in its metres. The
+        frame draws the polygon the file means when its vertices lie within
+        :data:`MAX_POLYGON_SPAN` of the first (a globe-spanning fence is refused, not folded into
+        some other shape) and the frame's scale factor at each is within :data:`MAX_SCALE_ERROR`
+        of 1 (for a UTM zone, within about 900 km of its central meridian).
+
+        Parameters
+        ----------
+        lat, lon : array_like, shape (k,)
+            The vertices, deg.
+        source : str
+            ``"file: key"`` of the vertices; the message adds ``point i`` when there are several.
+        """
+        from pyproj import Geod
+
+        lat, lon = np.atleast_1d(np.asarray(lat, dtype=float)), np.atleast_1d(np.asarray(lon, dtype=float))
+        _, _, span = Geod(ellps="WGS84").inv(np.full(lat.shape, lon[0]), np.full(lat.shape, lat[0]), lon, lat)
+        def key(i):
+            return f"{source} point {i} (lat {lat[i]:g}, lon {lon[i]:g})" if lat.size > 1 else \
+                f"{source} (lat {lat[i]:g}, lon {lon[i]:g})"
+
+        far = np.flatnonzero(~(np.asarray(span) <= MAX_POLYGON_SPAN))
+        if far.size:
+            i = int(far[0])
+            raise InputError(f"{key(i)} is {span[i] / 1000:.0f} km from point 0; "
+                             f"expected a polygon within {MAX_POLYGON_SPAN / 1000:.0f} km of its first vertex (its edges "
+                             f"are drawn straight in {self.name or self.crs}: clip it to the area the mission flies)")
+        stretch = self._stretch(lat, lon)
+        if stretch is None:
+            return
+        bad = np.flatnonzero(~(np.abs(stretch) <= MAX_SCALE_ERROR))
+        if bad.size:
+            i = int(bad[0])
+            how = (f"stretches distances by {100 * stretch[i]:+.1f} %" if np.isfinite(stretch[i])
+                   else "cannot measure distances")
+            raise InputError(f"{key(i)} lies where {self.name or self.crs} {how}, "
+                             f"too far from the site to draw the polygon's edges in its metres; expected a polygon "
+                             f"within a few hundred km of the site (clip it to the area the mission flies)")
+
+    def _stretch(self, lat: np.ndarray, lon: np.ndarray) -> np.ndarray | None:
+        """The frame's scale factor minus 1 at each point, the larger of its two directions; None where PROJ has no factors."""
+        from pyproj import Proj
+
+        try:
+            f = Proj(self.crs).get_factors(np.asarray(lon, dtype=float), np.asarray(lat, dtype=float))
+        except Exception:  # noqa: BLE001 - a CRS PROJ cannot give factors for is judged by the others' checks
+            return None
+        m = np.atleast_1d(np.asarray(f.meridional_scale, dtype=float)) - 1.0
+        p = np.atleast_1d(np.asarray(f.parallel_scale, dtype=float)) - 1.0
+        return np.where(np.abs(m) >= np.abs(p), m, p)
 
     def point_xy(self, lat: float, lon: float, source: str) -> tuple[float, float]:
         """:meth:`to_xy` of one point, with an :class:`InputError` naming ``source`` for a bad one."""

@@ -457,6 +457,7 @@ def _project(src: str, key: str, lat: np.ndarray, lon: np.ndarray, frame, kind: 
     if bad.size:
         i = int(bad[0])
         raise InputError(f"{src}: {key} point {i} (lat {lat[i]:g}, lon {lon[i]:g}) is not degrees of a place on Earth")
+    frame.check_vertices(lat, lon, f"{src}: {key}")
     x, y = frame.to_xy(lat, lon)
     xy = np.column_stack([np.ravel(x), np.ravel(y)])
     if not np.isfinite(xy).all():

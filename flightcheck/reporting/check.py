@@ -82,6 +82,36 @@ def closest_passes(scenario, track: np.ndarray) -> list[tuple[int, np.ndarray]]:
 #: The map shows the whole site unless the tracks cover less than this fraction of it along x and y.
 ZOOM_BELOW = 0.5
 
+#: Most threats, and most zones, a figure names one by one, the nearest to the main track first: a
+#: site's fence of hundreds would make a legend taller than the map. The limits table lists each.
+NAMED_AT_MOST = 10
+
+
+def _nearest(gaps, n: int = NAMED_AT_MOST) -> list[int]:
+    """Indices of the ``n`` smallest of ``gaps``, in index order (ties to the lower index)."""
+    return sorted(int(i) for i in np.argsort(np.asarray(gaps, dtype=float), kind="stable")[:n])
+
+
+def _box_gaps(lo: np.ndarray, hi: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Horizontal distance, m, from the nearest of the points ``xy (k, 2)`` to each box ``lo, hi (n, 2)``."""
+    pts = xy[:: max(1, len(xy) // 2000)]  # a track's shape to a few metres: enough to rank boxes
+    out = np.empty(len(lo))
+    for a in range(0, len(lo), 256):  # bounded memory
+        d = np.maximum(0.0, np.maximum(lo[a:a + 256, None, :] - pts[None], pts[None] - hi[a:a + 256, None, :]))
+        out[a:a + 256] = np.sqrt((d ** 2).sum(axis=2)).min(axis=1)
+    return out
+
+
+def _zone_boxes(zones) -> tuple[np.ndarray, np.ndarray]:
+    """Each zone's exterior's bounding box, ``(lo, hi)`` of shape (n, 2), m."""
+    if not zones:
+        return np.empty((0, 2)), np.empty((0, 2))
+    return (np.array([z.exterior.min(axis=0) for z in zones]), np.array([z.exterior.max(axis=0) for z in zones]))
+
+
+def _more(n: int, what: str, main_name: str) -> str:
+    return f"{n} more {what}, farther from the {_legend_name(main_name)} track"
+
 
 def map_window(scenario, tracks: dict[str, np.ndarray]) -> tuple[float, float, float, float]:
     """``(x_min, x_max, y_min, y_max)`` the map shows, m: the whole map, or the mission's part of a large DEM.
@@ -140,18 +170,23 @@ def map_figure(scenario, tracks: dict[str, np.ndarray]):
     window = map_window(scenario, tracks)
     x0, x1, y0, y1 = window
     aspect = (y1 - y0) / max(x1 - x0, 1e-9)
+    threats, zones = scenario.threats, getattr(scenario, "zones", ())
+    main_name, main = _main_track(tracks)
+    dense = _densify(main, 2.0)
+    passes = closest_passes(scenario, dense)
+    named_threats = _nearest([float(th.distance(p)) for th, (_, p) in zip(threats, passes)])
+    named_zones = _nearest(_box_gaps(*_zone_boxes(zones), dense[:, :2]))
     # the extra height holds the legend below the axes
-    fig = F.new_figure((9, 7.6 * aspect + 0.5 + 0.22 * (len(scenario.threats) + len(getattr(scenario, "zones", ())))),
-                       layout="constrained")
+    entries = len(named_threats) + len(named_zones) + (len(named_threats) < len(threats)) + (len(named_zones) < len(zones))
+    fig = F.new_figure((9, 7.6 * aspect + 0.5 + 0.22 * entries), layout="constrained")
     ax = fig.subplots()
     fig.colorbar(F.terrain_map(ax, scenario.terrain, window=window), ax=ax, label="terrain height (m)", shrink=0.8,
                  pad=0.02)
-    F.threat_footprints(ax, scenario.threats, labels=True)
-    F.zone_footprints(ax, getattr(scenario, "zones", ()), labels=True)
-    main_name, main = _main_track(tracks)
-    dense = _densify(main, 2.0)
+    F.threat_footprints(ax, threats, labelled=named_threats)
+    F.zone_footprints(ax, zones, labelled=named_zones)
     handles = []
-    for k, (th, passed) in enumerate(zip(scenario.threats, closest_passes(scenario, dense))):
+    for k in named_threats:
+        th, passed = threats[k], passes[k]
         colour = F.threat_colour(k)
         if th.shape == "cylinder":
             text = f"T{k}: no-fly cylinder r = {th.radius:g} m at every altitude"
@@ -174,9 +209,15 @@ def map_figure(scenario, tracks: dict[str, np.ndarray]):
             else:
                 text = f"T{k}: dome r = {th.radius:g} m; the {_legend_name(main_name)} track passes above its top"
         handles.append(Patch(facecolor=colour, edgecolor=colour, alpha=0.6, label=text))
-    for k, zone in enumerate(getattr(scenario, "zones", ())):
-        label = F.fit_label(f"Z{k}: no-fly {zone.describe()}", 70)
+    if len(named_threats) < len(threats):
+        handles.append(Patch(facecolor="0.7", edgecolor="0.5", alpha=0.6,
+                             label=_more(len(threats) - len(named_threats), "threats", main_name)))
+    for k in named_zones:
+        label = F.fit_label(f"Z{k}: no-fly {zones[k].describe()}", 70)
         handles.append(Patch(facecolor="none", edgecolor=F.COLOURS["zone"], hatch="//", label=label))
+    if len(named_zones) < len(zones):
+        handles.append(Patch(facecolor="none", edgecolor=F.COLOURS["zone"], hatch="//",
+                             label=_more(len(zones) - len(named_zones), "zones", main_name)))
     for name, p in tracks.items():
         style = dict(TRACK_STYLES.get(name, {}), **({"marker": "o", "ms": 3} if name == "plan" else {}))
         handles += ax.plot(p[:, 0], p[:, 1], label=name, **style)
@@ -246,11 +287,17 @@ def profile_figure(scenario, tracks: dict[str, np.ndarray]):
     ceiling = scenario.limits.ceiling
     ceiling_in_view = ceiling <= highest + CEILING_IN_VIEW * (highest - bottom)
     top = max(ceiling, highest) + 15.0 if ceiling_in_view else highest + 0.12 * (highest - bottom)
+    lo, hi = dense[:, :2].min(axis=0), dense[:, :2].max(axis=0)
+    named = 0  # threats and zones over the track are named up to NAMED_AT_MOST each, the rest counted
     for k, th in enumerate(scenario.threats):
+        c = np.asarray(th.center[:2], dtype=float)
+        if np.any(c - th.radius > hi) or np.any(c + th.radius < lo):
+            continue
         d = np.hypot(dense[:, 0] - th.center[0], dense[:, 1] - th.center[1])
         over = d < th.radius
         if not over.any():
             continue
+        named += 1
         colour = F.threat_colour(k)
         if th.shape == "cylinder":
             upper, lower = np.full_like(d, top), ground
@@ -258,17 +305,29 @@ def profile_figure(scenario, tracks: dict[str, np.ndarray]):
             upper = th.center[2] + np.sqrt(np.clip(th.radius**2 - d**2, 0.0, None))
             lower = np.fmax(ground, th.center[2])
         ax.fill_between(s, lower, upper, where=over, color=colour, alpha=0.3, lw=0, interpolate=True,
-                        label=f"T{k} over the track")
+                        label=f"T{k} over the track" if named <= NAMED_AT_MOST else None)
         ax.plot(s, np.where(over, upper, np.nan), color=colour, lw=1.0)
-    for k, zone in enumerate(getattr(scenario, "zones", ())):
+    if named > NAMED_AT_MOST:
+        ax.fill_between([], [], [], color="0.7", alpha=0.3, lw=0, label=f"{named - NAMED_AT_MOST} more threats over the track")
+    zones = getattr(scenario, "zones", ())
+    boxes = _zone_boxes(zones)
+    named = 0
+    for k, zone in enumerate(zones):
+        if np.any(boxes[0][k] > hi) or np.any(boxes[1][k] < lo):
+            continue
         over = F.zone_contains_xy(zone, dense[:, :2])
         if not over.any():
             continue
+        named += 1
         base = ground if zone.altitude_ref == "agl" else 0.0
         lower = np.fmax(ground, base + zone.floor) if np.isfinite(zone.floor) else ground
         upper = np.fmin(top, base + zone.ceiling) if np.isfinite(zone.ceiling) else np.full_like(ground, top)
         ax.fill_between(s, lower, upper, where=over & (upper > lower), facecolor="none", edgecolor=F.COLOURS["zone"],
-                        hatch="//", lw=0.0, interpolate=True, label=f"Z{k} over the track")
+                        hatch="//", lw=0.0, interpolate=True,
+                        label=f"Z{k} over the track" if named <= NAMED_AT_MOST else None)
+    if named > NAMED_AT_MOST:
+        ax.fill_between([], [], [], facecolor="none", edgecolor=F.COLOURS["zone"], hatch="//", lw=0.0,
+                        label=f"{named - NAMED_AT_MOST} more zones over the track")
     ax.fill_between(s, bottom, ground, color=F.COLOURS["terrain"], alpha=0.4, lw=0, label="terrain")
     ax.plot(s, ground + scenario.limits.min_clearance, **dict(LIMIT_STYLE, ls=":"),
             label=f"clearance floor (+{scenario.limits.min_clearance:g} m)")
@@ -480,13 +539,18 @@ def view3d_figure(scenario, tracks: dict[str, np.ndarray]):
     # thicker than in the flat figures: the terrain's translucent surface dims whatever is behind it
     handles = [ax.plot(p[:, 0], p[:, 1], p[:, 2], label=name, **dict(TRACK_STYLES.get(name, {}), lw=2.0))[0]
                for name, p in tracks.items()]
-    handles += [Line2D([], [], color=F.threat_colour(k), lw=1.2, label=f"T{k}") for k in range(len(scenario.threats))]
+    threats = scenario.threats
+    dense = _densify(_main_track(tracks)[1], 2.0)
+    named = _nearest([float(np.min(th.distance(dense))) for th in threats])
+    handles += [Line2D([], [], color=F.threat_colour(k), lw=1.2, label=f"T{k}") for k in named]
+    if len(named) < len(threats):
+        handles.append(Line2D([], [], color="0.6", lw=1.2, label=f"{len(threats) - len(named)} more threats"))
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
     # a 3-D axes fills its figure: the legend goes under it, where it covers no axis; no title, whose
     # place above the box would keep an empty band (the section heading names the view)
-    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, bbox_to_anchor=(0.5, 0.0))
+    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 8), fontsize=8, bbox_to_anchor=(0.5, 0.0))
     fig.subplots_adjust(left=0.0, right=1.0, bottom=0.06, top=1.0)
     return fig
 

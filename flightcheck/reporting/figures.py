@@ -177,19 +177,21 @@ def dome_radius_at(threat, z: float) -> float:
     return math.sqrt(threat.radius**2 - dz**2) if 0.0 <= dz < threat.radius else 0.0
 
 
-def threat_footprints(ax, threats, *, lw: float = 1.0, labels: bool = False, colour: str | None = None) -> None:
+def threat_footprints(ax, threats, *, lw: float = 1.0, labelled=(), colour: str | None = None) -> None:
     """Each threat's ground circle, shaded; a cylinder's outline dashed.
 
-    ``labels`` names them ``T0``, ``T1``, ... at their centres; ``colour`` draws them all in one
-    colour instead of :func:`threat_colour` (the batch maps, whose colours are the algorithms').
+    The threats whose indices ``k`` are in ``labelled`` are named ``Tk`` at their centres;
+    ``colour`` draws them all in one colour instead of :func:`threat_colour` (the batch maps,
+    whose colours are the algorithms').
     """
     for k, th in enumerate(threats):
         c = colour or threat_colour(k)
         ax.add_patch(Circle(th.center[:2], th.radius, fill=True, alpha=0.18, color=c, lw=0))
         ax.add_patch(Circle(th.center[:2], th.radius, fill=False, color=c, lw=lw,
                             ls="--" if th.shape == "cylinder" else "-"))
-        if labels:
-            ax.annotate(f"T{k}", th.center[:2], color=c, ha="center", va="center", fontsize=9, fontweight="bold")
+    for k in labelled:
+        ax.annotate(f"T{k}", threats[k].center[:2], color=colour or threat_colour(k), ha="center", va="center",
+                    fontsize=9, fontweight="bold")
 
 
 def _ring_path(rings) -> MplPath:
@@ -219,18 +221,17 @@ def zone_contains_xy(zone, xy) -> np.ndarray:
     return inside
 
 
-def zone_footprints(ax, zones, *, lw: float = 1.2, labels: bool = False) -> None:
+def zone_footprints(ax, zones, *, lw: float = 1.2, labelled=()) -> None:
     """Each no-fly zone's polygon on a map: hatched inside, holes left open, outlined.
 
-    ``labels`` names them ``Z0``, ``Z1``, ... at the first vertex of the exterior.
+    The zones whose indices ``k`` are in ``labelled`` are named ``Zk`` at their exterior's first vertex.
     """
     c = COLOURS["zone"]
-    for k, zone in enumerate(zones):
+    for zone in zones:
         ax.add_patch(PathPatch(_ring_path(zone.rings), facecolor=c, alpha=0.12, lw=0))
         ax.add_patch(PathPatch(_ring_path(zone.rings), fill=False, edgecolor=c, lw=lw, hatch="//"))
-        if labels:
-            x, y = zone.exterior[0]
-            ax.annotate(f"Z{k}", (x, y), color=c, ha="left", va="bottom", fontsize=9, fontweight="bold")
+    for k in labelled:
+        ax.annotate(f"Z{k}", zones[k].exterior[0], color=c, ha="left", va="bottom", fontsize=9, fontweight="bold")
 
 
 #: Most vertical edges drawn for one ring of a zone in 3-D.

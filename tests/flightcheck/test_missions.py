@@ -408,6 +408,24 @@ def test_geofence_becomes_zones_circles_and_inclusion_holes(tmp_path):
         assert same_ring(a.holes[0], b.holes[0])
 
 
+def test_a_fence_of_many_zones_keeps_each_once_and_the_near_repeats_of_none(tmp_path):
+    # repeats 5 mm off (about 6e-8 degrees of longitude, under FENCE_SAME_DEG) fall either side of the
+    # writer's cells as often as not; a zone 3 cm off (4e-7 degrees) is another zone
+    terrain = plane_terrain()
+    corners = np.array([[0.0, 0.0], [30.0, 0.0], [0.0, 30.0]])
+    origins = [(X0 - 900.0 + 60.0 * i + 0.37 * j, Y0 - 900.0 + 60.0 * j) for i in range(20) for j in range(15)]
+    zones = [Zone((corners + o,), name=f"z{k}") for k, o in enumerate(origins)]
+    repeats = [Zone((z.exterior + [0.005, 0.0],), name=f"{z.name} again") for z in zones]
+    others = [Zone((z.exterior + [0.03, 0.0],), name=f"{z.name} moved") for z in zones[:10]]
+    plan = write_qgc_plan(tmp_path / "many.plan", path_over(terrain), FRAME, terrain,
+                          zones=[*zones, *repeats, *others])
+    polygons = json.loads(plan.read_text())["geoFence"]["polygons"]
+    assert len(polygons) == len(zones) + len(others)
+    back = read_qgc_plan(plan, FRAME, terrain).zones
+    for z, b in zip([*zones, *others], back):
+        assert same_ring(b.exterior, z.exterior, tol=1e-3)
+
+
 # --- bad input -------------------------------------------------------------------------------------
 
 
@@ -473,6 +491,24 @@ def test_a_fence_circle_too_small_to_project_is_one_line_naming_its_key(tmp_path
     with pytest.raises(InputError, match=r"geoFence.circles\[0\].circle.radius must be at least 0.01 m") as e:
         read_qgc_plan(path, FRAME, plane_terrain())
     assert one_line(e).startswith(str(path))
+
+
+@pytest.mark.parametrize("fence, match", [
+    # an exclusion "around the world" from the Alps: UTM would fold it into some polygon near the site
+    ({"polygons": [{"inclusion": False, "polygon": [[80.0, 8.2], [-60.0, -60.0], [-60.0, 80.0]], "version": 1}]},
+     r"geoFence\.polygons\[0\]\.polygon point 1 \(lat -60, lon -60\) is \d+ km from point 0"),
+    ({"polygons": [{"inclusion": True, "polygon": [[46.5, 20.5], [46.5, 21.5], [47.0, 21.5]], "version": 1}]},
+     r"geoFence\.polygons\[0\]\.polygon point 1 \(lat 46\.5, lon 21\.5\) lies where WGS 84 / UTM zone 32N "
+     r"stretches distances by \+\d"),
+    ({"circles": [{"circle": {"center": [46.5, 30.0], "radius": 50.0}, "inclusion": False, "version": 1}]},
+     r"geoFence\.circles\[0\]\.circle\.center \(lat 46\.5, lon 30\) lies where WGS 84 / UTM zone 32N"),
+])
+def test_a_fence_the_frame_cannot_draw_is_refused_naming_the_vertex(tmp_path, fence, match):
+    fence = {"version": 2, "polygons": [], "circles": [], **fence}
+    plan = write_doc(tmp_path, plan_doc([item(22, 3, *WAYPOINTS[0][:2], 30.0)], fence=fence))
+    with pytest.raises(InputError, match=match) as e:
+        read_qgc_plan(plan, FRAME, plane_terrain())
+    assert one_line(e).startswith(str(plan))
 
 
 def test_old_geofence_and_inclusion_without_extent_are_refused(tmp_path):

@@ -362,6 +362,36 @@ def test_zones_are_drawn_with_their_holes_on_the_map_and_in_the_profile():
     assert "Z0 over the track" in [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
 
 
+def test_a_site_of_many_zones_and_threats_names_the_nearest_and_counts_the_rest():
+    # a fence of hundreds would make a legend taller than the map and its PNG megabytes
+    from planner.zones import Zone
+
+    sc = Scenario.load("paper-case1")
+    square = np.array([[0.0, 0.0], [8.0, 0.0], [8.0, 8.0], [0.0, 8.0]])
+    # a line of small zones along y = 10 + 2k: the track along y = 0 passes nearest the first ones
+    zones = tuple(Zone((square + [100.0 + 30.0 * k, 10.0 + 2.0 * k],), name=f"z{k}") for k in range(25))
+    # 30 small threats, the ones with higher indices nearer the track
+    threats = tuple(Threat((100.0 + 25.0 * k, 300.0 - 8.0 * k, 0.0), 5.0, shape="cylinder") for k in range(30))
+    sc = sc.with_(zones=zones, threats=threats)
+    track = np.column_stack([np.linspace(50.0, 950.0, 91), np.zeros(91), np.full(91, 150.0)])
+    fig = check.map_figure(sc, {"plan": track})
+    labels = [" ".join(t.get_text().split()) for t in fig.legends[0].get_texts()]
+    named_zones = [t.split(":")[0] for t in labels if t.startswith("Z")]
+    named_threats = [t.split(":")[0] for t in labels if t.startswith("T")]
+    assert named_zones == [f"Z{k}" for k in range(check.NAMED_AT_MOST)]
+    assert named_threats == [f"T{k}" for k in range(30 - check.NAMED_AT_MOST, 30)]
+    assert "15 more zones, farther from the planned track" in labels
+    assert "20 more threats, farther from the planned track" in labels
+    on_map = sorted(t.get_text() for t in fig.axes[0].texts)
+    assert on_map == sorted([*named_zones, *named_threats])
+    assert fig.get_size_inches()[1] < 15
+
+    crossed = sc.with_(zones=tuple(Zone((square + [100.0 + 30.0 * k, -4.0],), name=f"z{k}") for k in range(25)))
+    fig = check.profile_figure(crossed, {"plan": track})
+    over = [t.get_text() for t in fig.axes[0].get_legend().get_texts() if "over the track" in t.get_text()]
+    assert over == [*(f"Z{k} over the track" for k in range(check.NAMED_AT_MOST)), "15 more zones over the track"]
+
+
 def test_the_profile_draws_each_track_over_the_terrain_it_flew_over_and_scales_to_the_tracks():
     sc = Scenario.load("paper-case1")
     flight = np.column_stack([np.linspace(200, 800, 301), np.full(301, 500.0), np.full(301, 60.0)])

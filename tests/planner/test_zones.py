@@ -511,6 +511,13 @@ def test_geojson_in_a_utm_frame_lands_where_pyproj_puts_it(tmp_path):
      r"z\.geojson: coordinates\[0\] is self-intersecting near"),
     ({"type": "Polygon", "coordinates": [[[8.0, 97.0], [8.001, 47.0], [8.001, 47.001], [8.0, 97.0]]]},
      r"z\.geojson: coordinates\[0\] point 0 \(lat 97, lon 8\) is not degrees of a place on Earth"),
+    # a polygon the frame cannot draw with straight edges: across the globe, or where its metres are not metres
+    ({"type": "Polygon", "coordinates": [[[8.0, 47.0], [8.0, 47.1], [-170.0, -47.0], [8.0, 47.0]]]},
+     r"z\.geojson: coordinates\[0\] point 2 \(lat -47, lon -170\) is 19867 km from point 0; expected a polygon "
+     r"within 1000 km of its first vertex"),
+    ({"type": "Polygon", "coordinates": [[[8.0, 47.0], [20.5, 47.0], [20.5, 47.5], [8.0, 47.0]]]},
+     r"z\.geojson: coordinates\[0\] point 1 \(lat 47, lon 20\.5\) lies where local plane at \(47, 8\) stretches "
+     r"distances by \+1\.1 %"),
     ({"type": "Feature", "properties": {"floor": "low"},
       "geometry": {"type": "Polygon", "coordinates": [[[8.0, 47.0], [8.001, 47.0], [8.001, 47.001], [8.0, 47.0]]]}},
      r"feature\.properties\.floor must be a finite number of metres, got 'low'"),

@@ -253,6 +253,9 @@ class Mission:
         altitude off the ground, several speeds).
     speed : float or None
         The speed a ``DO_CHANGE_SPEED`` sets, m/s (the fastest of several); None without one.
+    rally_points : tuple of (float, float, float)
+        A ``.plan``'s rally points as it gives them: latitude and longitude in degrees, altitude
+        in m as the autopilot reads it. Not judged; written back with the mission.
     """
 
     points: np.ndarray
@@ -270,6 +273,7 @@ class Mission:
     hover_speed: float | None = None
     notes: tuple[str, ...] = ()
     speed: float | None = None
+    rally_points: tuple[tuple[float, float, float], ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("points", "lat_lon_alt"):
@@ -627,8 +631,30 @@ def read_qgc_plan(path: str | os.PathLike, frame, terrain, extent=None) -> Missi
 
     pts, lla, frs, cmds, whs, end, notes, speed = _fly(items, home, frame, terrain, src, no_home)
     zones, circles, inclusion = _read_fence(doc.get("geoFence"), src, frame, terrain, extent, home, no_home)
+    rally = _read_rally_points(doc.get("rallyPoints"), src)
+    if rally:
+        notes = (*notes, f"rallyPoints holds {len(rally)} point{'s' if len(rally) > 1 else ''}, written back with the "
+                         f"mission but not judged: a return to launch (the mission's or a failsafe's) may fly to one "
+                         f"instead of home")
     return Mission(pts, lla, None if home is None else home[:3], frs, cmds, whs, src, end, zones, circles, inclusion,
-                   speeds[0], speeds[1], notes, speed)
+                   speeds[0], speeds[1], notes, speed, rally)
+
+
+def _read_rally_points(rally, src) -> tuple[tuple[float, float, float], ...]:
+    """The ``[latitude, longitude, altitude]`` of each point of a ``rallyPoints`` object (absent: none)."""
+    if rally is None:
+        return ()
+    if not isinstance(rally, dict):
+        raise InputError(f"{src}: rallyPoints must be an object, got {_json_kind(rally)}")
+    points = _key(rally, "points", src, "rallyPoints", list, "an array")
+    out = []
+    for i, v in enumerate(points):
+        lat, lon, alt = _latlon_pair(v, src, f"rallyPoints.points[{i}]", 3)
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            raise InputError(f"{src}: rallyPoints.points[{i}]: latitude {lat:g}, longitude {lon:g} are not degrees of "
+                             f"a place on Earth")
+        out.append((lat, lon, alt))
+    return tuple(out)
 
 
 def _read_fence(fence, src, frame, terrain, extent, home, no_home):
@@ -979,7 +1005,7 @@ _QGC_SHOWN_REFERENCE = {"amsl": "amsl", "relative": "relative", "terrain": "terr
 
 def write_qgc_plan(path: str | os.PathLike, points_xyz, frame, terrain, altitude: str = "amsl", zones=(), circles=(),
                    inclusion=(), cruise_speed: float = 15.0, hover_speed: float = 5.0, firmware: str = "px4",
-                   end: str = "waypoint", speed: float | None = None) -> Path:
+                   end: str = "waypoint", speed: float | None = None, rally_points=()) -> Path:
     """Write the path as a QGroundControl ``.plan`` that QGroundControl loads; returns the path.
 
     Parameters
@@ -1014,9 +1040,17 @@ def write_qgc_plan(path: str | os.PathLike, points_xyz, frame, terrain, altitude
         The speed the path was judged at, m/s: written as a ``DO_CHANGE_SPEED`` (ground speed)
         after the takeoff, so that the vehicle flies it. Without, the vehicle flies its own cruise
         setting.
+    rally_points : iterable of (float, float, float)
+        Written as they are (:attr:`Mission.rally_points`): a mission read with them goes back with them.
     """
     path = Path(path)
     src = str(path)
+    try:
+        rally = np.array(rally_points, dtype=np.float64).reshape(-1, 3)
+    except (TypeError, ValueError):
+        rally = np.full((1, 3), np.nan)
+    if not np.isfinite(rally).all():
+        raise InputError(f"{src}: each rally point must be three finite numbers (latitude, longitude, altitude)")
     _check_choice(altitude, tuple(_QGC_ALT_MODE), src, "altitude")
     _check_choice(firmware, tuple(_FIRMWARE), src, "firmware")
     _check_choice(end, ("waypoint", "land", "rtl"), src, "end")
@@ -1069,7 +1103,7 @@ def write_qgc_plan(path: str | os.PathLike, points_xyz, frame, terrain, altitude
             "vehicleType": _VEHICLE_QUADROTOR,
             "version": 2,
         },
-        "rallyPoints": {"points": [], "version": 2},
+        "rallyPoints": {"points": rally.tolist(), "version": 2},
         "version": 1,
     }
     return atomic_write_text(path, json.dumps(doc, indent=4, sort_keys=True, allow_nan=False) + "\n")

@@ -457,6 +457,7 @@ def write_outputs(scenario, result: CheckResult, output_dir) -> dict[str, Path]:
         # than the Earth, a point no place on it) is left out with a note, not an error after the work
         subject = result.subject
         inclusion = () if subject is None else tuple(subject.inclusion)
+        rally_points = () if subject is None else subject.rally_points
         # a mission's inclusion fences go back as inclusion fences, its landing or return as it was
         end = subject.end if subject is not None and subject.end in ("land", "rtl") else "waypoint"
         # its altitudes measured as they were: above home, or above the terrain the vehicle knows (frame 10)
@@ -464,7 +465,8 @@ def write_outputs(scenario, result: CheckResult, output_dir) -> dict[str, Path]:
         try:
             if result.path is not None:
                 options, left_out = missions.mission_options(scenario, result.path, "qgc", altitude=altitude, end=end,
-                                                             inclusion=inclusion, speed=_judged_speed(result))
+                                                             inclusion=inclusion, speed=_judged_speed(result),
+                                                             rally_points=rally_points)
                 note_fence_left_out(left_out, "mission.plan")
                 files["mission"] = missions.write_qgc_plan(out / "mission.plan", result.path, scenario.frame,
                                                            scenario.terrain, **options)

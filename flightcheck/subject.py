@@ -70,6 +70,8 @@ class Subject:
     altitude : str
         What a mission's altitudes are measured from (:attr:`Mission.altitude_reference`), so that the
         mission written back measures them the same way.
+    rally_points : tuple
+        A ``.plan``'s rally points (:attr:`Mission.rally_points`), not judged, written back with the mission.
     """
 
     kind: str
@@ -86,6 +88,7 @@ class Subject:
     notes: tuple = ()
     speed: float | None = None
     altitude: str = "amsl"
+    rally_points: tuple = ()
 
 
 def load_subject(path, scenario) -> Subject:
@@ -245,7 +248,7 @@ def mission_subject(path: Path, suffix: str, scenario) -> Subject:
     return Subject("path", str(path), f"{what}, {len(mission.points)} points", mission.points,
                    zones=tuple(mission.zones), threats=tuple(mission.circles), inclusion=tuple(mission.inclusion),
                    end=mission.end, notes=_mission_notes(mission, scenario), speed=mission.speed,
-                   altitude=mission.altitude_reference)
+                   altitude=mission.altitude_reference, rally_points=mission.rally_points)
 
 
 def _mission_notes(mission, scenario) -> tuple[str, ...]:

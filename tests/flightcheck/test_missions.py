@@ -426,7 +426,45 @@ def test_a_fence_of_many_zones_keeps_each_once_and_the_near_repeats_of_none(tmp_
         assert same_ring(b.exterior, z.exterior, tol=1e-3)
 
 
+def test_rally_points_are_read_noted_and_written_back_as_they_are(tmp_path):
+    terrain = plane_terrain()
+    rally = [[46.501, 8.201, 40.0], [46.4995, 8.1987, 32.5]]
+    doc = plan_doc([item(22, 3, *WAYPOINTS[0]), item(16, 3, *WAYPOINTS[1])])
+    doc["rallyPoints"] = {"points": rally, "version": 2}
+    m = read_qgc_plan(write_doc(tmp_path, doc), FRAME, terrain)
+    assert m.rally_points == tuple(tuple(p) for p in rally)
+    assert any(n.startswith("rallyPoints holds 2 points") and "not judged" in n for n in m.notes)
+    out = write_qgc_plan(tmp_path / "back.plan", m.points, FRAME, terrain, rally_points=m.rally_points)
+    assert json.loads(out.read_text())["rallyPoints"] == {"points": rally, "version": 2}
+    again = read_qgc_plan(out, FRAME, terrain)
+    assert again.rally_points == m.rally_points
+    # none: no note, and an empty list as QGroundControl writes it
+    plain = read_qgc_plan(write_doc(tmp_path, plan_doc([item(22, 3, *WAYPOINTS[0]), item(16, 3, *WAYPOINTS[1])]),
+                                    "plain.plan"), FRAME, terrain)
+    assert plain.rally_points == () and not any("rally" in n for n in plain.notes)
+    with pytest.raises(InputError, match="each rally point must be three finite numbers"):
+        write_qgc_plan(tmp_path / "nan.plan", m.points, FRAME, terrain, rally_points=[(46.5, 8.2, float("nan"))])
+
+
 # --- bad input -------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("rally, match", [
+    ("here", r"rallyPoints must be an object, got a string"),
+    ({"points": {}}, r"rallyPoints\.points must be an array"),
+    ({"points": [[46.5, 8.2]]}, r"rallyPoints\.points\[0\] must be \[latitude, longitude, altitude\]"),
+    ({"points": [[46.5, 8.2, 10.0], [146.5, 8.2, 10.0]]},
+     r"rallyPoints\.points\[1\]: latitude 146\.5, longitude 8\.2 are not degrees of a place on Earth"),
+])
+def test_bad_rally_points_are_one_line_naming_the_key(tmp_path, rally, match):
+    doc = plan_doc([item(22, 3, *WAYPOINTS[0]), item(16, 3, *WAYPOINTS[1])])
+    doc["rallyPoints"] = rally
+    path = write_doc(tmp_path, doc)
+    with pytest.raises(InputError, match=match) as e:
+        read_qgc_plan(path, FRAME, plane_terrain())
+    assert one_line(e).startswith(str(path))
+
+
 
 
 @pytest.mark.parametrize("text, match", [

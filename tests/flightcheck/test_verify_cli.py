@@ -310,6 +310,20 @@ def test_the_mission_written_back_keeps_one_copy_of_each_fence_polygon(tmp_path,
     assert _fence(tmp_path / "b" / "mission.plan") == _fence(tmp_path / "a" / "mission.plan")
 
 
+def test_the_mission_written_back_keeps_its_rally_points(tmp_path, capsys):
+    from flightcheck.subject import builtin_subject
+
+    doc = json.loads(builtin_subject(MISSION).read_text())
+    doc["rallyPoints"] = {"points": [[36.532, -84.19, 40.0]], "version": 2}
+    given = tmp_path / "rally.plan"
+    given.write_text(json.dumps(doc))
+    code, out, err = run(["verify", SITE, given, "--no-fly", "--output-dir", tmp_path / "a"], capsys)
+    assert code == 0, err
+    assert "note: rallyPoints holds 1 point, written back with the mission but not judged" in out
+    back = json.loads((tmp_path / "a" / "mission.plan").read_text())
+    assert back["rallyPoints"] == {"points": [[36.532, -84.19, 40.0]], "version": 2}
+
+
 def test_an_inclusion_fence_goes_back_as_an_inclusion_fence(tmp_path, capsys, site):
     P = load_subject(MISSION, site).points
     lo, hi = P[:, :2].min(axis=0) - 500.0, P[:, :2].max(axis=0) + 500.0

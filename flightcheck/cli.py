@@ -14,6 +14,8 @@ from planner.errors import InputError
 from planner.scenario import MAX_WIND, TURBULENCE
 
 EXIT_FEASIBLE, EXIT_INFEASIBLE, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
+#: Standard output was a pipe its reader closed (`| head`): 128 + SIGPIPE, as a shell reports it.
+EXIT_BROKEN_PIPE = 141
 
 
 class _Parser(argparse.ArgumentParser):
@@ -416,7 +418,8 @@ def _main(argv: list[str] | None) -> int:
             parser.commands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
         debug = bool(getattr(args, "debug", debug))
         _check_outputs(args)
-        return _COMMANDS[args.command](args)
+        with _messages_off_the_data(args):
+            return _COMMANDS[args.command](args)
     except InputError as exc:
         if debug and exc.__cause__ is not None:  # what the environment raised (a lost worker's pool), for a report
             import traceback
@@ -427,6 +430,13 @@ def _main(argv: list[str] | None) -> int:
     except KeyboardInterrupt:
         print("flightcheck: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader of standard output left (`| head`): nothing more can reach it, and Python would
+        # complain again on exit while flushing; 141 is what a shell reports for a command SIGPIPE ends
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        return EXIT_BROKEN_PIPE
     except SystemExit as exc:  # --help
         return exc.code if isinstance(exc.code, int) else EXIT_INTERNAL
     except Exception as exc:  # a bug, not a verdict: never exit 1 for it
@@ -488,6 +498,23 @@ _OUTPUTS = {
 _INPUTS = {"smooth": "plan", "fly": "trajectory", "export": "plan", "verify": "subject"}
 #: The files a batch or a function study writes in its folder (besides figures/).
 _BATCH_FILES = ("batch.json", "results.jsonl", "summary.csv", "summary.json", "report.md", "report.html")
+
+
+def _messages_off_the_data(args):
+    """Everything the command prints on standard error when its output file is standard output.
+
+    ``--output /dev/stdout`` then gives the file alone, for a pipe (``| jq``) or a redirection
+    that a ground station or flightcheck itself reads back.
+    """
+    import contextlib
+
+    from planner.files import stream_fd
+
+    attr = _OUTPUTS.get(args.command, (None,))[0]
+    path = getattr(args, attr, None) if attr else None
+    if path is not None and stream_fd(Path(path)) == 1:
+        return contextlib.redirect_stdout(sys.stderr)
+    return contextlib.nullcontext()
 
 
 def _check_outputs(args) -> None:
@@ -742,12 +769,13 @@ def _cmd_export(args) -> int:
         else:  # KML is written for people to look at; nothing reads it back
             subject = Subject("path", str(args.plan), f"plan.json, {len(waypoints)} waypoints", waypoints)
         note_fence_left_out(left_out, args.output.name)
+        verdict = verify_subject(scenario, subject, fly=False).verdict
+        # the summary before the data, as every command prints it: --output /dev/stdout stays a clean file after it
+        print(f"{scenario.name}: {subject.description}: {'feasible' if verdict.feasible else 'INFEASIBLE'}"
+              + ("" if verdict.feasible else f" ({verdict.first_reason()})"), flush=True)
         # written either way (the ground station may want to see it), but the exit status tells
         written = atomic_write_bytes(args.output, draft.read_bytes())
-    print(f"wrote {written} ({args.format}, {len(waypoints)} points, altitudes {args.altitude})")
-    verdict = verify_subject(scenario, subject, fly=False).verdict
-    print(f"{scenario.name}: {subject.description}: {'feasible' if verdict.feasible else 'INFEASIBLE'}"
-          + ("" if verdict.feasible else f" ({verdict.first_reason()})"))
+    _say_wrote(written, f" ({args.format}, {len(waypoints)} points, altitudes {args.altitude})")
     return _exit_status(verdict.feasible, verdict.violations)
 
 

@@ -67,6 +67,10 @@ _FIELDS = {
 }
 
 
+#: The array fields of a :class:`Flight`.
+_ARRAYS = ("t", "p", "v", "attitude", "agl", "terrain", "motors", "reference", "tracking_error", "power")
+
+
 @dataclass(frozen=True, eq=False)
 class Flight:
     """A flown track in the scenario's local ENU frame.
@@ -120,6 +124,15 @@ class Flight:
     end: FlightEnd
     message: str
     wall_time: float = math.nan
+
+    def __post_init__(self) -> None:
+        # read-only, as a Trajectory's: the verdict and the report judge these very arrays
+        for name in _ARRAYS:
+            a = np.asarray(getattr(self, name), dtype=np.float64)
+            if a.flags.writeable:
+                a = a.view()
+                a.setflags(write=False)
+            object.__setattr__(self, name, a)
 
     @property
     def energy_wh(self) -> float:

@@ -24,6 +24,10 @@ from flightcheck.flight import GOAL_TOLERANCE, Flight, FlightEnd
 from flightcheck.limits import TURBULENCE, FlightLimits, check_turbulence
 from flightcheck.simulator import Simulator, geodetic, logged_power
 from planner._jit_cache import compiled, prefer_compiled, record_python
+from planner.constraints import require_scenario
+from planner.errors import InputError
+from planner.scenario import MAX_WIND
+from planner.seeding import check_seed
 
 __all__ = ["CRASH_AGL", "FollowerMargins", "GUST_TAU", "TURBULENCE_SIGMA", "fly", "geodetic"]
 
@@ -151,6 +155,7 @@ def _rng(rng, seed) -> np.random.Generator:
         warnings.warn("fly(seed=...) is deprecated; pass rng= (an int, a SeedSequence or a Generator)",
                       DeprecationWarning, stacklevel=3)
         rng = seed
+    check_seed(rng)
     return np.random.default_rng(rng)
 
 
@@ -228,6 +233,7 @@ def fly(
     Flight
         Logged at ``log_rate``; its ``end`` is GOAL, CRASH, DIVERGED or TIMEOUT.
     """
+    require_scenario(scenario, "fly", "the trajectory")
     if rate < 50 or dt > 1 / 200 + 1e-12:
         raise ValueError(f"need an outer rate >= 50 Hz and a JSBSim step <= 1/200 s, got {rate} Hz, {dt} s")
     rng = _rng(rng, seed)
@@ -236,6 +242,8 @@ def fly(
     wind = np.asarray(scenario.flight.wind if wind is None else wind, dtype=float)
     if wind.shape != (3,):
         raise ValueError(f"wind must be 3 numbers (east, north, up) m/s, got shape {wind.shape}")
+    if not np.all(np.abs(wind) <= MAX_WIND):  # NaN too: a flight in it would be a verdict on a typo
+        raise InputError(f"wind must be three components E, N, U in m/s within +-{MAX_WIND:g}, got {wind.tolist()}")
     level = check_turbulence(scenario.flight.turbulence if turbulence is None else turbulence)
     substeps = max(1, round(1.0 / (rate * dt)))
     dt_outer = substeps * dt

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flightcheck.stats import wilson_interval
+from planner.seeding import spawned
 
 __all__ = ["DIRECTION_SPREAD_DEG", "SPEED_SPREAD", "WindDraw", "WindStudy", "binding_limit", "draw_wind", "fly_draw",
            "fly_draws"]
@@ -151,7 +152,7 @@ def fly_draws(scenario, trajectory, limits, seeds, *, samples: int, wind, turbul
     """
     from flightcheck.batch.executor import default_workers
 
-    wind_ss, gust_ss = seeds.wind.spawn(samples), seeds.gusts.spawn(samples)
+    wind_ss, gust_ss = spawned(seeds.wind, samples), spawned(seeds.gusts, samples)
     jobs = [(scenario, trajectory, limits, turbulence, draw_wind(wind, wind_ss[k]), k, wind_ss[k], gust_ss[k])
             for k in range(samples)]
     if workers is None:

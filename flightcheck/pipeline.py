@@ -15,7 +15,7 @@ from flightcheck.limits import FlightLimits, check_turbulence
 from flightcheck.seeds import RunSeeds, seed_doc
 from flightcheck.stages import fly_stage, plan_stage, smooth_stage
 from flightcheck.verdict import Verdict
-from planner.constraints import Violation
+from planner.constraints import Violation, require_scenario
 from planner.errors import InputError
 from planner.files import atomic_write_json, atomic_write_text, json_safe
 from planner.planning import PlanResult
@@ -23,7 +23,7 @@ from planner.planning import PlanResult
 __all__ = ["CheckResult", "check", "check_scenario", "verify_subject", "write_outputs"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class CheckResult:
     """Everything one :func:`check_scenario` produced, stage by stage.
 
@@ -99,6 +99,7 @@ def check_scenario(scenario, algorithm: str = "default", seed: int = 1, *, pop_s
     feasible when the 95 % Wilson lower bound of its pass rate reaches ``require`` (1.0: every
     draw passes). ``progress``, if given, is called with a short line as each stage starts.
     """
+    require_scenario(scenario, "check_scenario", "the algorithm")
     _check_options(seed, turbulence, wind_samples, require)
     say = progress or (lambda text: None)
     seeds = RunSeeds.of_check(seed)
@@ -208,6 +209,7 @@ def verify_subject(scenario, subject, *, fly: bool = True, seed: int = 1, wind=N
     seed : int
         Seeds the gusts (the child stream of :meth:`RunSeeds.of_check`); nothing is planned.
     """
+    require_scenario(scenario, "verify_subject", "the subject")
     from flightcheck.stages import Stage
     from flightcheck.verdict import verify, verify_track
 

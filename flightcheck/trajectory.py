@@ -114,6 +114,8 @@ class Trajectory:
         """
         tq = np.asarray(times, dtype=float).reshape(-1)
         t = self.t
+        if np.any(~(np.diff(tq) > 0)):
+            raise ValueError("times given to Trajectory.at must be strictly increasing")
         if tq.size and (tq[0] < t[0] - 1e-9 or tq[-1] > t[-1] + 1e-9):
             raise ValueError(f"times must lie in [{t[0]}, {t[-1]}] s, got [{tq[0]}, {tq[-1]}]")
         tq = np.clip(tq, t[0], t[-1])

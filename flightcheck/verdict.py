@@ -9,8 +9,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flightcheck.flight import GOAL_TOLERANCE, Flight, FlightEnd
-from planner.constraints import (TOLERANCE, CheckReport, Violation, check, check_track, format_amount,
-                                 format_point)
+from planner.constraints import (TOLERANCE, CheckReport, Violation, check, check_track, format_amount, format_point,
+                                 require_scenario)
 
 
 @dataclass(frozen=True)
@@ -116,6 +116,7 @@ def verify(scenario, subject, limits=None) -> Verdict:
     -------
     Verdict
     """
+    require_scenario(scenario, "verify", "the plan, trajectory or flight")
     if isinstance(subject, Flight):
         from flightcheck.limits import FlightLimits
 

@@ -1131,10 +1131,12 @@ class CheckReport:
         return self.feasible
 
     def summary(self) -> str:
+        """One line when feasible (length, least clearance and threat margin, m), else the violations, a line each."""
         if self.feasible:
+            # + 0.0 so that a margin of -1e-12 (at a dome's surface, within TOLERANCE) reads 0.0, not -0.0
             return (
-                f"feasible: length {self.length:.1f} m, min clearance {self.min_clearance:.1f} m, "
-                f"min threat margin {self.min_threat_margin:.1f} m"
+                f"feasible: length {self.length:.1f} m, min clearance {round(self.min_clearance, 1) + 0.0:.1f} m, "
+                f"min threat margin {round(self.min_threat_margin, 1) + 0.0:.1f} m"
             )
         lines = [f"infeasible: {len(self.violations)} violation(s)"]
         lines += [f"  - {v.message}" for v in self.violations[:SUMMARY_LINES]]
@@ -1325,11 +1327,16 @@ def _first_line(exc: Exception) -> str:
     return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
 
 
-def _require_scenario(scenario, function: str) -> None:
-    """A TypeError unless ``scenario`` is a scenario (the first argument of the checks)."""
-    if not (hasattr(scenario, "limits") and hasattr(scenario, "terrain")):
-        raise TypeError(f"{function}() takes the scenario first, then the path: a planner.Scenario "
-                        f"(Scenario.load(name_or_path)), got {type(scenario).__name__}")
+def require_scenario(value, function: str, then: str = "the path") -> None:
+    """A TypeError unless ``value`` is a scenario: the first argument of every public function that takes one.
+
+    Arguments swapped, or a scenario's name given for the scenario, would otherwise fail deep
+    inside with a message about neither.
+    """
+    if not (hasattr(value, "limits") and hasattr(value, "terrain")):
+        how = "Scenario.load(name) loads it" if isinstance(value, str) else "Scenario.load(name_or_path)"
+        raise TypeError(f"{function}() takes the scenario first, then {then}: a planner.Scenario ({how}), got "
+                        f"{type(value).__name__}")
 
 
 def _polyline(points, what: str, m: str = "m") -> np.ndarray:
@@ -1386,7 +1393,7 @@ def check(scenario, path, *, world: KernelWorld | None = None) -> CheckReport:
     CheckReport
         ``feasible``, each violation with where and by how much, and summary metrics.
     """
-    _require_scenario(scenario, "check")
+    require_scenario(scenario, "check")
     P = _polyline(path, "path")
     lim = scenario.limits
     w = KernelWorld.of(scenario) if world is None else world
@@ -1509,13 +1516,15 @@ def zone_lengths(scenario, path, *, world: KernelWorld | None = None) -> np.ndar
     world : KernelWorld, optional
         ``KernelWorld.of(scenario)``, for a caller that holds it.
     """
+    require_scenario(scenario, "zone_lengths")
     P = _polyline(path, "path")
     return _exact_zones(KernelWorld.of(scenario) if world is None else world, P)[0].sum(axis=0)
 
 
 __all__ = [
     "CONSTRAINTS", "N_CONSTRAINTS", "TOLERANCE", "CheckReport", "KernelWorld", "Violation", "assert_feasible", "check",
-    "check_track", "point_problems", "point_problems_and_keys", "population_violations", "zone_lengths",
+    "check_track", "point_problems", "point_problems_and_keys", "population_violations", "require_scenario",
+    "zone_lengths",
 ]
 
 
@@ -1570,7 +1579,7 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
     -------
     CheckReport
     """
-    _require_scenario(scenario, "check_track")
+    require_scenario(scenario, "check_track")
     P = _polyline(points, "track", "k")
     try:
         t = None if times is None else np.asarray(times, dtype=float)

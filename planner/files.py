@@ -10,7 +10,7 @@ import tempfile
 from pathlib import Path
 
 
-def _stream_fd(path: Path) -> int | None:
+def stream_fd(path: Path) -> int | None:
     """The file descriptor ``path`` names when it is one of this process's open streams (``/dev/stdout``,
     ``/dev/stderr``, ``/dev/fd/N``, ``/proc/self/fd/N``), else None."""
     text = str(path)
@@ -27,7 +27,7 @@ def written_in_place(path: str | os.PathLike) -> bool:
     """Whether :func:`atomic_write_bytes` writes ``path`` as it is, not by a temporary file beside it:
     one of this process's streams (``/dev/stdout``), or an existing file that is not a regular one (a pipe)."""
     path = Path(path)
-    if _stream_fd(path) is not None:
+    if stream_fd(path) is not None:
         return True
     target = Path(os.path.realpath(path))
     return target.exists() and not target.is_file()
@@ -52,7 +52,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
 
     path = Path(path)
     try:
-        fd = _stream_fd(path)
+        fd = stream_fd(path)
         if fd is not None:
             import sys
 
@@ -66,7 +66,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
             target = Path(os.path.realpath(path))
             target.parent.mkdir(parents=True, exist_ok=True)
             _replace(target, data)
-    except InputError:
+    except (InputError, BrokenPipeError):  # a reader that left is not the file's fault: the command line says so
         raise
     except OSError as exc:
         raise InputError(f"{path}: cannot write ({exc.strerror or exc})") from None

@@ -16,10 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner import optimizers
-from planner.constraints import CheckReport, Violation, check
+from planner.constraints import CheckReport, Violation, check, require_scenario
 from planner.cost import cost_terms
 from planner.errors import InputError
 from planner.problem import PathProblem
+from planner.seeding import spawned
 
 #: The name of the default pipeline, accepted wherever an algorithm name is.
 DEFAULT = "default"
@@ -80,7 +81,9 @@ class PlanStage:
         Attempt number, from 0.
     seed : int or None
         Seed of the stage's ``numpy.random.Generator``: ``optimizers.minimize(..., seed=seed)``
-        on the stage's problem with its limits replays it. The pipeline draws one from the
+        on the stage's problem with its limits replays it (its population, and ``max_nfev`` and
+        ``iterations`` as the stage ran: a plan given ``max_nfev`` alone spends it all, with
+        ``iterations=None``, where ``minimize``'s default is 200 iterations). The pipeline draws one from the
         children of the plan's ``SeedSequence`` per stage; a single algorithm's stage carries
         the plan's seed (None when that was a Generator).
     nfev : int
@@ -113,7 +116,7 @@ class PlanStage:
                 "time_s": self.time}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PlanResult:
     """A planned path and how it was found.
 
@@ -166,6 +169,15 @@ class PlanResult:
     time: float
     length: float
     stages: tuple[PlanStage, ...] = ()
+
+    def __post_init__(self) -> None:
+        # read-only: feasible, cost and report were worked out from these very waypoints
+        for name in ("waypoints", "history", "history_nfev"):
+            a = np.asarray(getattr(self, name))
+            if a.flags.writeable:
+                a = a.view()
+                a.setflags(write=False)
+            object.__setattr__(self, name, a)
 
     @property
     def attempts(self) -> int:
@@ -266,6 +278,7 @@ def plan(
     planner.errors.InputError
         For an unknown algorithm or a bad option.
     """
+    require_scenario(scenario, "plan", "the algorithm")
     check_algorithm(algorithm)  # the seed is checked by plan_default and by minimize
     if iterations is None and max_nfev is None:
         iterations = DEFAULT_ITERATIONS
@@ -381,7 +394,7 @@ def plan_default(scenario, seed=None, pop_size: int = 30, iterations: int | None
     t0 = time.perf_counter()
     coarse_problems = {m: PathProblem(_with_waypoints(scenario, m), fine.encoding.name)
                        for m in COARSE_WAYPOINTS if m < fine.encoding.n}
-    attempts = _root_sequence(seed).spawn(MAX_ATTEMPTS)
+    attempts = spawned(_root_sequence(seed), MAX_ATTEMPTS)
     stages: list[PlanStage] = []
     best_x, best_f = None, np.inf
     hist: list[float] = []

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner._jit_cache import compiled
-from planner.constraints import KernelWorld, zone_kernel
+from planner.constraints import KernelWorld, require_scenario, zone_kernel
 from planner.cost import population_kernel, waypoint_cost
 from planner.encoding import line_waypoints, make_encoding
 
@@ -32,6 +32,7 @@ class PathProblem:
     """
 
     def __init__(self, scenario, encoding: str | None = None):
+        require_scenario(scenario, "PathProblem", "the encoding")
         scenario.require_endpoints("planning")
         self.scenario = scenario
         self.world = KernelWorld.of(scenario)

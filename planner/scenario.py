@@ -191,12 +191,23 @@ class Scenario:
     threat_arrays: ThreatArrays = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        for key in ("start", "goal", "weights"):
-            if getattr(self, key) is None:
+        # the file's checks, for a scenario built in code
+        for key, what in (("start", "x, y, z in m"), ("goal", "x, y, z in m"), ("weights", "weights of L, H and T")):
+            given = getattr(self, key)
+            if given is None and key != "weights":
                 continue
-            a = np.array(getattr(self, key), dtype=float)
+            try:
+                a = np.array(given, dtype=float)
+            except (TypeError, ValueError):
+                a = np.full(0, np.nan)
+            if a.shape != (3,) or not np.isfinite(a).all():
+                raise InputError(f"{self.source}: Scenario.{key} must be 3 finite numbers ({what}), got "
+                                 f"{short_repr(given)}")
             a.setflags(write=False)
             object.__setattr__(self, key, a)
+        if self.weights.min() < 0 or self.weights.sum() <= 0:
+            raise InputError(f"{self.source}: Scenario.weights must be non-negative with a positive sum, got "
+                             f"{self.weights.tolist()}")
         threats = tuple(self.threats)
         if not all(isinstance(t, Threat) for t in threats):
             raise InputError(f"{self.source}: threats must be planner.threats.Threat objects")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import numbers
 import signal
 import threading
 import time
@@ -209,15 +210,18 @@ def _finer(n: int) -> int:
 
 def _waypoints(waypoints, dt: float, max_repairs: int) -> np.ndarray:
     """``waypoints`` as a float (m, 3) array, or an InputError for malformed input."""
-    W = np.asarray(waypoints, dtype=float)
+    try:
+        W = np.asarray(waypoints, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"waypoints must be an array of shape (m >= 2, 3) in m, got {type(waypoints).__name__}") from None
     if W.ndim != 2 or W.shape[1] != 3 or W.shape[0] < 2:
         raise InputError(f"waypoints must have shape (m >= 2, 3), got {W.shape}")
     if not np.isfinite(W).all():
         raise InputError("waypoints contain NaN or infinite coordinates")
     if not (math.isfinite(dt) and dt > 0):
         raise InputError(f"dt must be a positive number of seconds, got {dt}")
-    if max_repairs < 0:
-        raise InputError(f"max_repairs must be >= 0, got {max_repairs}")
+    if isinstance(max_repairs, bool) or not isinstance(max_repairs, numbers.Integral) or max_repairs < 0:
+        raise InputError(f"max_repairs must be an integer >= 0, got {max_repairs!r}")
     return W
 
 
@@ -309,8 +313,14 @@ def smooth(
         For malformed input only: waypoints that are not a finite (m >= 2, 3) array, a
         non-positive ``dt``, a negative ``max_repairs`` or fewer than 2 ``knots``.
     """
+    from planner.constraints import require_scenario
+
     t_start = time.perf_counter()
+    require_scenario(scenario, "smooth", "the waypoints")
     W = _waypoints(waypoints, dt, max_repairs)
+    if limits is not None and not isinstance(limits, FlightLimits):
+        raise TypeError(f"smooth() takes limits as a flightcheck.limits.FlightLimits (FlightLimits.of(scenario)), got "
+                        f"{type(limits).__name__}")
     limits = limits if limits is not None else FlightLimits.of(scenario)
     problem = _endpoint_problem(scenario, W)
     if problem:

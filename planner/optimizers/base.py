@@ -11,6 +11,7 @@ from typing import Callable, ClassVar
 import numpy as np
 
 from planner.errors import InputError, check_positive_int
+from planner.seeding import check_seed
 
 #: A vectorised objective: ``X.shape == (pop, D)`` float64 in, ``(pop,)`` out.
 Objective = Callable[[np.ndarray], np.ndarray]
@@ -424,14 +425,6 @@ def get(name: str) -> type[Optimizer]:
 
 
 # ------------------------------------------------------------------ minimize
-
-def check_seed(seed: object) -> None:
-    """An InputError unless ``seed`` is a non-negative int, a ``numpy.random.Generator``, a ``SeedSequence`` or None."""
-    if seed is None or isinstance(seed, (np.random.Generator, np.random.SeedSequence)):
-        return
-    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
-        raise InputError(f"seed must be a non-negative integer, a numpy.random.Generator or None, got {seed!r}")
-
 
 def _bounds(lower: object, upper: object) -> tuple[np.ndarray, np.ndarray]:
     try:

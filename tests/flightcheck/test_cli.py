@@ -232,13 +232,37 @@ def test_an_endpoint_on_the_clearance_floor_is_pointed_out_before_the_flight(cap
     assert code == 2 and "note" not in err
 
 
-def test_a_plan_written_to_standard_output_is_the_summary_then_the_json_alone(capfd):
-    code = main(["plan", "paper-case1", "--iterations", "5", "--output", "/dev/stdout"])
+def test_a_file_written_to_standard_output_is_the_file_alone_and_the_messages_go_to_standard_error(capfd, tmp_path):
+    code = main(["plan", "jacksboro", "--iterations", "5", "--output", "/dev/stdout"])
     out, err = capfd.readouterr()
-    summary, _, data = out.partition("\n")
-    assert code in (0, 1) and summary.startswith("paper-case1: default seed 1")
-    assert json.loads(data)["algorithm"] == "default"  # nothing after the document
-    assert "wrote /dev/stdout" in err
+    assert code in (0, 1) and json.loads(out)["algorithm"] == "default"  # nothing before or after the document
+    assert "jacksboro: default seed 1" in err and "wrote /dev/stdout" in err
+    plan = tmp_path / "plan.json"
+    plan.write_text(out)
+    for fmt in ("qgc", "waypoints", "geojson"):
+        code = main(["export", "jacksboro", str(plan), "--format", fmt, "--output", "/dev/stdout"])
+        out, err = capfd.readouterr()
+        assert code in (0, 1), err
+        assert "jacksboro: " in err and f"wrote /dev/stdout ({fmt}" in err
+        # what a ground station would be given reads back as the mission flightcheck judged
+        piped = tmp_path / f"piped{dict(qgc='.plan').get(fmt, '.' + fmt)}"
+        piped.write_text(out)
+        code = main(["verify", "jacksboro", str(piped), "--no-fly", "--output-dir", str(tmp_path / fmt)])
+        assert code in (0, 1), capfd.readouterr().err
+        capfd.readouterr()
+
+
+def test_a_reader_that_leaves_the_pipe_ends_the_command_as_sigpipe_would_with_nothing_said(tmp_path):
+    read, write = os.pipe()
+    os.close(read)  # `| head` that has already had its lines
+    try:
+        done = subprocess.run([sys.executable, "-m", "flightcheck", "plan", "paper-case1", "--iterations", "3",
+                               "--output", "/dev/stdout"], stdout=write, stderr=subprocess.PIPE, text=True,
+                              timeout=300, cwd=tmp_path)
+    finally:
+        os.close(write)
+    assert done.returncode == 141, done.stderr
+    assert "Traceback" not in done.stderr and "internal error" not in done.stderr
 
 
 def test_a_path_no_file_system_can_hold_is_bad_input_in_one_line(capsys, tmp_path):

@@ -197,6 +197,26 @@ def test_turbulence_levels_are_the_scenarios_and_a_bad_one_is_an_input_error(sho
         fly(sc, hold(sc.start, 1.0), turbulence="strong")
 
 
+@pytest.mark.parametrize("options, message", [
+    ({"wind": (math.nan, 0.0, 0.0)}, r"wind must be three components E, N, U in m/s within \+-100, got \[nan, 0\.0, 0\.0\]"),
+    ({"wind": (0.0, 0.0, math.inf)}, r"wind must be three components"),
+    ({"wind": (1000.0, 0.0, 0.0)}, r"wind must be three components"),
+    ({"rng": -1}, r"seed must be a non-negative integer, a numpy\.random\.SeedSequence"),
+    ({"rng": 1.5}, r"seed must be a non-negative integer"),
+])
+def test_a_wind_or_rng_no_flight_could_have_is_an_input_error_not_a_verdict(short_flight, options, message):
+    sc, _ = short_flight
+    with pytest.raises(InputError, match=message):
+        fly(sc, hold(sc.start, 1.0), **options)
+
+
+def test_a_flight_s_arrays_are_read_only(short_flight):
+    _, f = short_flight
+    for name in ("t", "p", "v", "attitude", "agl", "terrain", "motors", "reference", "tracking_error", "power"):
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(f, name)[0] = 0.0
+
+
 def test_the_simulator_starts_at_rest_on_the_start_point_with_the_heading_asked(tmp_path, monkeypatch):
     from flightcheck.simulator import Simulator, logged_power
 

@@ -21,6 +21,18 @@ def test_check_seeds_keep_the_planner_stream_and_split_off_wind_and_gusts():
     assert np.array_equal(np.random.default_rng(again.gusts).random(8), gusts)
 
 
+def test_spawned_children_are_those_of_spawn_and_leave_the_sequence_as_it_was():
+    from planner.seeding import spawned
+
+    ss = np.random.SeedSequence(11)
+    kids = spawned(ss, 3)
+    assert ss.n_children_spawned == 0 and [k.spawn_key for k in spawned(ss, 3)] == [k.spawn_key for k in kids]
+    assert [k.generate_state(2).tolist() for k in kids] == [k.generate_state(2).tolist()
+                                                            for k in np.random.SeedSequence(11).spawn(3)]
+    ss.spawn(1)  # a sequence that has spawned before goes on from there, as spawn would
+    assert spawned(ss, 1)[0].spawn_key == (1,)
+
+
 def test_batch_wind_samples_have_their_own_wind_and_gust_streams():
     a, b = wind_seeds(1, "paper-case1", "schho", 0, 0), wind_seeds(1, "paper-case1", "schho", 0, 1)
     assert a.planner == b.planner == run_seed(1, "paper-case1", "schho", 0)

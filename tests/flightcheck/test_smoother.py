@@ -274,6 +274,19 @@ def test_malformed_waypoints_are_an_input_error(bad):
         smooth(world(), bad)
 
 
+def test_arguments_a_user_swaps_or_mistypes_are_named():
+    sc = world()
+    W = np.array([sc.start, sc.goal])
+    with pytest.raises(TypeError, match=r"smooth\(\) takes the scenario first, then the waypoints"):
+        smooth(W, sc)
+    with pytest.raises(TypeError, match=r"smooth\(\) takes limits as a flightcheck\.limits\.FlightLimits"):
+        smooth(sc, W, limits="quadx")
+    with pytest.raises(InputError, match=r"max_repairs must be an integer >= 0, got 1\.5"):
+        smooth(sc, W, max_repairs=1.5)
+    with pytest.raises(InputError, match=r"waypoints must be an array of shape \(m >= 2, 3\) in m, got str"):
+        smooth(sc, "abc")
+
+
 # --------------------------------------------------------------------------- pieces
 
 

@@ -104,7 +104,8 @@ def test_golden_plans():
 def test_a_bad_seed_is_named_before_any_work(algorithm, seed):
     from planner.errors import InputError
 
-    with pytest.raises(InputError, match=r"seed must be a non-negative integer, a numpy.random.Generator or None"):
+    with pytest.raises(InputError, match=r"seed must be a non-negative integer, a numpy.random.SeedSequence, a "
+                                         r"numpy.random.Generator or None"):
         plan(Scenario.load("paper-case1"), algorithm, seed=seed)
 
 
@@ -116,3 +117,34 @@ def test_path_problem_refuses_a_population_of_the_wrong_shape_instead_of_reshapi
     with pytest.raises(ValueError, match=r"X must have shape \(pop, 30\).* got " + str(shape).replace("(", r"\(").replace(")", r"\)")):
         problem.evaluate(np.zeros(shape))
     assert problem.evaluate(np.zeros((2, 30))).shape == (2,) and problem.evaluate(np.zeros(30)).shape == (1,)
+
+
+@pytest.mark.parametrize("algorithm", ["default", "pso"])
+def test_one_seed_sequence_given_twice_plans_the_same_path_and_is_left_as_it_was(algorithm):
+    sc = Scenario.load("paper-case1")
+    ss = np.random.SeedSequence(4)
+    a = plan(sc, algorithm, seed=ss, max_nfev=1500)
+    b = plan(sc, algorithm, seed=ss, max_nfev=1500)
+    assert ss.n_children_spawned == 0
+    np.testing.assert_array_equal(a.waypoints, b.waypoints)
+    np.testing.assert_array_equal(a.waypoints, plan(sc, algorithm, seed=np.random.SeedSequence(4), max_nfev=1500).waypoints)
+
+
+def test_a_plan_result_is_read_only_and_compares_by_identity():
+    res = plan(Scenario.load("paper-case1"), "pso", seed=1, max_nfev=600)
+    for name in ("waypoints", "history", "history_nfev"):
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(res, name)[0] = 0
+    assert res == res and res != plan(Scenario.load("paper-case1"), "pso", seed=1, max_nfev=600)
+    assert hash(res) == hash(res)
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda sc: plan("paper-case1"), r"plan\(\) takes the scenario first, then the algorithm: .*Scenario\.load\(name\)"),
+    (lambda sc: __import__("planner.problem").problem.PathProblem("paper-case1"), r"PathProblem\(\) takes the scenario"),
+    (lambda sc: __import__("planner.constraints").constraints.zone_lengths(sc.start[None].repeat(2, 0), sc),
+     r"zone_lengths\(\) takes the scenario first, then the path: .* got ndarray"),
+])
+def test_arguments_swapped_or_a_name_for_the_scenario_say_so(call, match):
+    with pytest.raises(TypeError, match=match):
+        call(Scenario.load("paper-case1"))

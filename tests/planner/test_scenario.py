@@ -442,6 +442,16 @@ def test_a_scenario_built_in_code_gets_the_files_checks():
     assert isinstance(built.threats, tuple)  # appending to the list given changes nothing
     with pytest.raises(ValueError, match="read-only"):
         built.threat_arrays.radius[:] = 1.0
+    # the [cost].weights and [start] / [goal] rules of the file
+    for changes, message in (({"weights": [math.nan, 1, 1]}, r"Scenario\.weights must be 3 finite numbers"),
+                             ({"weights": [[1, 2, 3]]}, r"Scenario\.weights must be 3 finite numbers"),
+                             ({"weights": [-1, 0, 0]}, r"Scenario\.weights must be non-negative with a positive sum"),
+                             ({"weights": [0, 0, 0]}, r"Scenario\.weights must be non-negative with a positive sum"),
+                             ({"start": [50, 50]}, r"Scenario\.start must be 3 finite numbers \(x, y, z in m\), got "
+                                                   r"\[50, 50\]"),
+                             ({"goal": "abc"}, r"Scenario\.goal must be 3 finite numbers")):
+        with pytest.raises(InputError, match=message):
+            sc.with_(**changes)
 
 
 def test_threats_and_zones_wholly_off_the_map_are_named():

@@ -225,7 +225,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="built-in names or .toml files (default with --preset paper: the four paper cases)")
     bt.add_argument("--preset", choices=("paper",), default=None,
                     help="paper: the four paper cases, the paper's five algorithms and CMA-ES, 30 runs, N = 30, T = 200, both protocols")
-    bt.add_argument("--algorithms", default=None, help="comma-separated subset (default all)")
+    bt.add_argument("--algorithms", default=None,
+                    help="comma-separated optimizers (default every one), or 'default': the planner check uses")
     bt.add_argument("--runs", type=_number("--runs", hi=MAX_RUNS), default=None, help="runs per scenario and algorithm (30)")
     bt.add_argument("--stage", choices=("plan", "smooth", "fly"), default=None,
                     help="how far each run goes: plan (default), smooth (CasADi) or fly (and JSBSim)")
@@ -876,25 +877,27 @@ def _cmd_smooth(args) -> int:
     return EXIT_FEASIBLE
 
 
-def _algorithm_list(text: str | None) -> list[str] | None:
-    """``--algorithms a,b`` as registered names (None: every one), or an :class:`InputError`."""
-    from planner import optimizers
-
+def _algorithm_list(text: str | None, command: str, names: list[str]) -> list[str] | None:
+    """``--algorithms a,b`` as names of ``names`` (None: every registered optimizer), or an :class:`InputError`."""
     if text is None:
         return None
     algorithms = [a.strip() for a in text.split(",") if a.strip()]
     if not algorithms:
-        raise InputError(f"--algorithms: expected names separated by commas (of {', '.join(optimizers.names())}), "
-                         f"got {text!r}")
+        raise InputError(f"{command}: argument --algorithms: expected names separated by commas (of "
+                         f"{', '.join(names)}), got {text!r}")
     for a in algorithms:
-        optimizers.get(a)
+        if a not in names:
+            raise InputError(f"{command}: argument --algorithms: unknown algorithm {a!r}; expected one of "
+                             f"{', '.join(names)}")
     return algorithms
 
 
 def _cmd_functions(args) -> int:
     from flightcheck.batch import PAPER_ALGORITHMS
 
-    algorithms = _algorithm_list(args.algorithms)
+    from planner import optimizers
+
+    algorithms = _algorithm_list(args.algorithms, "functions", optimizers.names())
     return _functions_batch(args, algorithms or (list(PAPER_ALGORITHMS) if args.preset == "paper" else None))
 
 
@@ -945,7 +948,10 @@ def _cmd_batch(args) -> int:
     if not scenarios:
         raise InputError("batch: give at least one SCENARIO, or --preset paper")
     worker_wait = _worker_wait("batch", args)
-    algorithms = _algorithm_list(args.algorithms) or (list(PAPER_ALGORITHMS) if preset else None)
+    from planner.planning import algorithms as planners
+
+    # the default pipeline too: a batch of what `check` plans with, beside the optimizers alone
+    algorithms = _algorithm_list(args.algorithms, "batch", planners()) or (list(PAPER_ALGORITHMS) if preset else None)
     protocol = args.protocol or ("both" if preset else "paper")
     protocols = ["paper", "budget"] if protocol == "both" else [protocol]
     if args.max_nfev is not None and protocol == "paper":

@@ -457,6 +457,9 @@ def _fly(items: list[_Item], home, frame, terrain, src: str, no_home: str = "the
             z = ground + alt
         if not pts and c != NAV_TAKEOFF and home is not None:
             add_home()
+            notes.append(f"the mission has no take-off before {it.where}: its path is judged from home on the "
+                         f"ground straight to that point (PX4 would first climb to its MIS_TAKEOFF_ALT, ArduPilot "
+                         f"would not start the mission; add a take-off item to have it flown and judged that way)")
         add(x, y, z, lat, lon, alt, it.frame, c, it.where)
         if c == NAV_LOITER_UNLIM:
             ended = it

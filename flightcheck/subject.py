@@ -266,10 +266,10 @@ def _mission_notes(mission, scenario) -> tuple[str, ...]:
         flown = FlightLimits.of(asked).cruise_speed
         if flown < mission.speed:
             notes.append(f"the mission asks for {mission.speed:g} m/s (DO_CHANGE_SPEED), more than the aircraft's "
-                         f"envelope lets it track: flown at {flown:.1f} m/s, not [flight].cruise_speed "
+                         f"envelope lets it track: judged at {flown:.1f} m/s, not [flight].cruise_speed "
                          f"{scenario.flight.cruise_speed:g} m/s")
         else:
-            notes.append(f"flown at the mission's own speed, {mission.speed:g} m/s (DO_CHANGE_SPEED), not "
+            notes.append(f"judged at the mission's own speed, {mission.speed:g} m/s (DO_CHANGE_SPEED), not "
                          f"[flight].cruise_speed {scenario.flight.cruise_speed:g} m/s")
     if missions.NAV_TAKEOFF in mission.commands:
         notes.append("the vertical take-off climb from home to the first point is not part of the checked path")

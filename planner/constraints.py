@@ -63,6 +63,10 @@ if TYPE_CHECKING:
 
 #: Names of the checks, in the column order of :func:`population_violations`.
 CONSTRAINTS = ("min_segment", "max_length", "clearance", "max_turn", "max_climb", "ceiling", "map", "threat", "zone")
+#: The constraints by how directly a breach endangers the vehicle: a report lists its violations in
+#: this order, so that the first, which every summary line shows, is a crash into the terrain
+#: rather than a path a few metres too long.
+BY_SEVERITY = ("clearance", "zone", "threat", "ceiling", "map", "max_climb", "max_turn", "min_segment", "max_length")
 #: Columns of :func:`population_violations`.
 N_CONSTRAINTS = len(CONSTRAINTS)
 
@@ -1078,7 +1082,7 @@ class CheckReport:
     feasible : bool
         True when no constraint is violated.
     violations : tuple of Violation
-        Every breach, worst first within each constraint, in :data:`CONSTRAINTS` order.
+        Every breach, worst first within each constraint, the constraints in :data:`BY_SEVERITY` order.
     min_clearance : float
         Lowest height above the terrain along the whole path, m.
     min_clearance_position : tuple of float
@@ -1361,10 +1365,10 @@ def _report(out: list, w: KernelWorld, P, clear, clear_t, pen, length: float, zl
     """
     margins = _threat_margins(w, P, pen)
     i = int(np.argmin(clear))
-    order = {name: n for n, name in enumerate(CONSTRAINTS)}
+    order = {name: n for n, name in enumerate(BY_SEVERITY)}
     return CheckReport(
         feasible=not out,
-        # in CONSTRAINTS order, the worst first within each (stable: ties keep the path's order)
+        # the most dangerous constraint first, the worst first within each (stable: ties keep the path's order)
         violations=tuple(sorted(out, key=lambda v: (order[v.constraint], -v.amount))),
         min_clearance=float(clear[i]),
         min_clearance_position=_pos(P[i] + clear_t[i] * (P[i + 1] - P[i])),
@@ -1522,9 +1526,9 @@ def zone_lengths(scenario, path, *, world: KernelWorld | None = None) -> np.ndar
 
 
 __all__ = [
-    "CONSTRAINTS", "N_CONSTRAINTS", "TOLERANCE", "CheckReport", "KernelWorld", "Violation", "assert_feasible", "check",
-    "check_track", "point_problems", "point_problems_and_keys", "population_violations", "require_scenario",
-    "zone_lengths",
+    "BY_SEVERITY", "CONSTRAINTS", "N_CONSTRAINTS", "TOLERANCE", "CheckReport", "KernelWorld", "Violation",
+    "assert_feasible", "check", "check_track", "point_problems", "point_problems_and_keys", "population_violations",
+    "require_scenario", "zone_lengths",
 ]
 
 

@@ -472,8 +472,9 @@ def read_geojson(path: Path, frame, source: str, defaults: dict | None = None) -
 
     Coordinates are ``[lon, lat]`` (RFC 7946; a third, an altitude, is ignored), transformed
     into ``frame``. A feature's properties ``floor``, ``ceiling`` (m), ``altitude_ref``
-    (``"amsl"`` / ``"agl"``) and ``name`` set its band and name; ``defaults`` (the same keys)
-    fill in what a feature does not say. A FeatureCollection, a single Feature or a bare
+    (``"amsl"`` / ``"agl"``) and ``name`` (in any case) set its band and name; ``defaults``
+    (the same keys) fill in what a feature does not say. Other properties are ignored, but
+    one that reads as a misspelling of these (``cieling``) is refused. A FeatureCollection, a single Feature or a bare
     geometry is read.
 
     Parameters
@@ -531,6 +532,10 @@ def read_geojson(path: Path, frame, source: str, defaults: dict | None = None) -
         props = feature.get("properties") or {}
         if not isinstance(props, dict):
             raise InputError(f"{source}: {fkey}.properties must be an object")
+        # "Name" and "CEILING" as some GIS tools write them
+        props = {k.lower() if isinstance(k, str) and k.lower() in ZONE_PROPERTIES and k.lower() not in props else k: v
+                 for k, v in props.items()}
+        _refuse_misspelt(source, fkey, props)
         floor = _property_number(source, fkey, props, "floor", defaults["floor"])
         ceiling = _property_number(source, fkey, props, "ceiling", defaults["ceiling"])
         ref = props.get("altitude_ref", defaults["altitude_ref"])
@@ -567,6 +572,27 @@ def read_geojson(path: Path, frame, source: str, defaults: dict | None = None) -
     if not zones:
         raise InputError(f"{source}: holds no Polygon or MultiPolygon features")
     return zones
+
+
+#: The feature properties a zone file's band and name are read from.
+ZONE_PROPERTIES = ("floor", "ceiling", "altitude_ref", "name")
+
+
+def _refuse_misspelt(source: str, fkey: str, props: dict) -> None:
+    """An InputError for a property that reads as a misspelt one of :data:`ZONE_PROPERTIES`.
+
+    Other properties are a GIS tool's own (ids, sources, dates) and are left alone; one such as
+    ``cieling`` would otherwise be ignored and leave the zone without its band.
+    """
+    import difflib
+
+    for key in props:
+        if not isinstance(key, str) or key in ZONE_PROPERTIES:
+            continue
+        near = difflib.get_close_matches(key.lower().replace("-", "_"), ZONE_PROPERTIES, n=1, cutoff=0.8)
+        if near:
+            raise InputError(f"{source}: {fkey}.properties.{key} is not a zone property; did you mean {near[0]!r}? "
+                             f"(a zone reads {', '.join(ZONE_PROPERTIES)})")
 
 
 def _property_number(source: str, fkey: str, props: dict, key: str, default: float) -> float:

@@ -233,14 +233,16 @@ def provenance(workers, scheduler, wall: float, computed: int) -> dict:
             "wall_time_s": round(wall, 1), "computed": computed}
 
 
-def _check_algorithms(algorithms) -> list[str]:
+def _check_algorithms(algorithms, planners: bool) -> list[str]:
+    """The algorithms of a batch (None: every registered optimizer); with ``planners``, the default pipeline too."""
     from planner import optimizers
+    from planner.planning import check_algorithm
 
     algorithms = list(optimizers.names() if algorithms is None else algorithms)
     if not algorithms:
         raise InputError("no algorithms given")
     for a in algorithms:
-        optimizers.get(a)
+        check_algorithm(a) if planners else optimizers.get(a)
     if len(set(algorithms)) != len(algorithms):
         raise InputError(f"an algorithm is listed twice: {', '.join(algorithms)}")
     return algorithms
@@ -320,7 +322,7 @@ def run_batch(
     names = [s.name for s in loaded]
     if len(set(names)) != len(names):
         raise InputError(f"two scenarios share a name ({', '.join(names)}); runs are keyed by name")
-    algorithms = _check_algorithms(algorithms)
+    algorithms = _check_algorithms(algorithms, planners=True)
     runs = check_positive_int("runs", runs)
     worker_wait = _seconds("worker_wait", worker_wait)
     protocols = list(dict.fromkeys(protocols))
@@ -392,7 +394,7 @@ def run_function_batch(
     ``resume``, ``write_report``, ``progress`` and ``log`` are as :func:`run_batch`'s.
     """
     write_report = _renamed_report(report, write_report)
-    algorithms = _check_algorithms(algorithms)
+    algorithms = _check_algorithms(algorithms, planners=False)
     runs = check_positive_int("runs", runs)
     worker_wait = _seconds("worker_wait", worker_wait)
     dims = [int(n) for n in dims]

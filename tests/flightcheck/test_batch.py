@@ -828,12 +828,25 @@ def test_batch_command_writes_everything(capsys, tmp_path):
     assert code == 0 and "0 run(s) now, 8 recorded before" in out
 
 
+def test_a_batch_can_run_the_default_planner_beside_the_optimizers_but_a_function_study_cannot(capsys, tmp_path):
+    code = main(["batch", "paper-case1", "--algorithms", "default,schho", "--runs", "2", "--iterations", "10",
+                 "--workers", "1", "--output-dir", str(tmp_path / "b")])
+    _, err = capsys.readouterr()
+    assert code == 0, err
+    records = read_jsonl(tmp_path / "b" / "results.jsonl")
+    assert sorted(r["algorithm"] for r in records) == ["default", "default", "schho", "schho"]
+    code = main(["functions", "--algorithms", "default", "--runs", "1", "--output-dir", str(tmp_path / "f")])
+    _, err = capsys.readouterr()
+    assert code == 2 and "functions: argument --algorithms: unknown algorithm 'default'" in err
+
+
 @pytest.mark.parametrize("args,needle", [
     ([], "give at least one SCENARIO"),
     (["paper-case1", "--max-nfev", "100"], "--max-nfev"),
     (["paper-case1", "--protocol", "budget", "--iterations", "5"], "--iterations"),
     (["paper-case1", "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "not allowed with"),
-    (["paper-case1", "--algorithms", "nope"], "unknown algorithm"),
+    (["paper-case1", "--algorithms", "nope"], "batch: argument --algorithms: unknown algorithm 'nope'; expected one of "
+                                              "cmaes, default, hho"),
     (["paper-case1", "--wind-samples", "3"], "--stage fly"),
     (["paper-case1", "--seed", "-3"], "--seed"),
     (["nowhere.toml"], "nowhere.toml"),

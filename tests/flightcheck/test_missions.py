@@ -344,11 +344,15 @@ def test_takeoff_here_skipped_commands_rtl_and_home(tmp_path):
     assert m.items == ("mission.items[1]", "mission.items[3]", "mission.items[5]", "mission.items[7]")
     assert len(m.notes) == 1 and "mission.plannedHomePosition puts home at 500.0 m AMSL, 50.0 m above the ground" \
         in m.notes[0]
-    # without a takeoff the path starts at home; a home altitude within 10 m of the ground is noted nowhere
+    # without a takeoff the path starts at home on the ground, and a note says so; a home altitude
+    # within 10 m of the ground is noted nowhere
     m = read_qgc_plan(write_doc(tmp_path, plan_doc([item(16, 3, *WAYPOINTS[1][:2], 50.0)], (LAT0, LON0, g + 3.0)),
                                 "n.plan"), FRAME, terrain)
     np.testing.assert_allclose(m.points, [[hx, hy, g], [*w1, g + 50.0]], atol=1e-6)
-    assert m.commands == (0, 16) and m.items[0] == "mission.plannedHomePosition" and m.notes == ()
+    assert m.commands == (0, 16) and m.items[0] == "mission.plannedHomePosition"
+    (note,) = m.notes
+    assert note.startswith("the mission has no take-off before mission.items[0]: its path is judged from home on the "
+                           "ground straight to that point")
 
 
 def test_land_flies_level_to_the_landing_point(tmp_path):

@@ -159,20 +159,20 @@ def test_a_mission_is_judged_at_its_own_speed_and_written_back_with_it(tmp_path,
     slow = _mission_at(4.0, tmp_path / "slow.plan")
     code, out, err = run(["verify", SITE, slow, "--no-fly", "--output-dir", tmp_path / "out"], capsys)
     assert code == 0, err
-    assert "flown at the mission's own speed, 4 m/s (DO_CHANGE_SPEED), not [flight].cruise_speed" in out
+    assert "judged at the mission's own speed, 4 m/s (DO_CHANGE_SPEED), not [flight].cruise_speed" in out
     verdict = json.loads((tmp_path / "out" / "verdict.json").read_text())
     assert verdict["aircraft"]["cruise_speed"] == 4.0
     back = json.loads((tmp_path / "out" / "mission.plan").read_text())["mission"]["items"]
     assert [it["params"][1] for it in back if it["command"] == 178] == [4.0]
 
 
-def test_a_mission_faster_than_the_aircraft_says_the_speed_it_is_flown_at(tmp_path, capsys):
+def test_a_mission_faster_than_the_aircraft_says_the_speed_it_is_judged_at(tmp_path, capsys):
     site = Scenario.load(SITE, endpoints=False)
     notes = load_subject(_mission_at(30.0, tmp_path / "fast.plan"), site).notes
     flown = FlightLimits.of(site.with_(flight=dataclasses.replace(site.flight, cruise_speed=30.0))).cruise_speed
     assert flown < 30.0
     assert any(n.startswith(f"the mission asks for 30 m/s (DO_CHANGE_SPEED), more than the aircraft's envelope lets "
-                            f"it track: flown at {flown:.1f} m/s") for n in notes)
+                            f"it track: judged at {flown:.1f} m/s") for n in notes)
 
 
 @pytest.mark.casadi

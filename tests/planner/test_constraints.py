@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -524,12 +525,17 @@ def test_summary_and_assert_feasible():
     assert {v.constraint for v in r.violations} >= {"threat", "clearance"}
 
 
-def test_violations_are_in_constraint_order_worst_first():
+def test_violations_are_most_dangerous_first_worst_first_within_each():
     sc = make_world()
     path = [[100.0, 500.0, 50.0], [300.0, 500.0, 5.0], [500.0, 500.0, 15.0], [700.0, 500.0, 50.0]]
     r = check(sc, path)
-    order = [CONSTRAINTS.index(v.constraint) for v in r.violations]
+    order = [constraints.BY_SEVERITY.index(v.constraint) for v in r.violations]
     assert order == sorted(order)
+    assert sorted(constraints.BY_SEVERITY) == sorted(CONSTRAINTS)
+    # into the ground and too long: the summary line names the ground, whatever CONSTRAINTS' column order
+    long = sc.with_(limits=dataclasses.replace(sc.limits, max_length=1000.0))
+    first, *rest = check(long, [*path, [700.0, 900.0, 50.0], [100.0, 900.0, 50.0]]).violations
+    assert first.constraint == "clearance" and "max_length" in [v.constraint for v in rest]
     clr = of(r, "clearance")
     assert [round(v.amount, 6) for v in clr] == sorted((round(v.amount, 6) for v in clr), reverse=True)
     assert clr[0].amount == pytest.approx(15.0)
@@ -777,7 +783,8 @@ def test_violations_come_worst_first_within_each_constraint():
     for name in ("threat", "ceiling"):
         amounts = [v.amount for v in of(r, name)]
         assert len(amounts) == 2 and amounts == sorted(amounts, reverse=True), (name, amounts)
-    assert [v.constraint for v in r.violations] == sorted((v.constraint for v in r.violations), key=CONSTRAINTS.index)
+    assert [v.constraint for v in r.violations] == sorted((v.constraint for v in r.violations),
+                                                          key=constraints.BY_SEVERITY.index)
 
 
 def test_a_zone_grazed_within_tolerance_is_no_violation_to_the_optimizers_either():

@@ -490,6 +490,16 @@ def test_geojson_polygons_and_multipolygons_with_altitude_properties(tmp_path):
     np.testing.assert_allclose(z.exterior, [[300, 300], [400, 300], [400, 400]], atol=1e-6)
 
 
+def test_geojson_properties_are_read_in_any_case_and_a_gis_tool_s_own_are_left_alone(tmp_path):
+    ring = [[8.0, 47.0], [8.001, 47.0], [8.001, 47.001], [8.0, 47.0]]
+    path = tmp_path / "z.geojson"
+    path.write_text(json.dumps({"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [ring]},
+                                "properties": {"Name": "school", "CEILING": 120, "Altitude_Ref": "AGL", "fid": 3,
+                                               "source": "osm", "name:en": "school"}}))
+    (zone,) = read_geojson(path, FRAME, "z.geojson")
+    assert (zone.name, zone.ceiling, zone.altitude_ref) == ("school", 120.0, "agl")
+
+
 def test_geojson_in_a_utm_frame_lands_where_pyproj_puts_it(tmp_path):
     frame = Frame.utm(47.4, 8.5)
     ring = [[8.54, 47.40], [8.55, 47.40], [8.55, 47.41], [8.54, 47.40]]
@@ -518,6 +528,9 @@ def test_geojson_in_a_utm_frame_lands_where_pyproj_puts_it(tmp_path):
     ({"type": "Polygon", "coordinates": [[[8.0, 47.0], [20.5, 47.0], [20.5, 47.5], [8.0, 47.0]]]},
      r"z\.geojson: coordinates\[0\] point 1 \(lat 47, lon 20\.5\) lies where local plane at \(47, 8\) stretches "
      r"distances by \+1\.1 %"),
+    ({"type": "Feature", "properties": {"cieling": 200, "id": 7},
+      "geometry": {"type": "Polygon", "coordinates": [[[8.0, 47.0], [8.001, 47.0], [8.001, 47.001], [8.0, 47.0]]]}},
+     r"feature\.properties\.cieling is not a zone property; did you mean 'ceiling'\?"),
     ({"type": "Feature", "properties": {"floor": "low"},
       "geometry": {"type": "Polygon", "coordinates": [[[8.0, 47.0], [8.001, 47.0], [8.001, 47.001], [8.0, 47.0]]]}},
      r"feature\.properties\.floor must be a finite number of metres, got 'low'"),

@@ -345,7 +345,7 @@ def _fly(items: list[_Item], home, frame, terrain, src: str, no_home: str = "the
             return math.nan
         g = terrain.height_at(x, y)
         if not math.isfinite(g):
-            raise InputError(f"{src}: {what} is outside the DEM ({_describe_extent(terrain)})")
+            raise InputError(f"{src}: {what} is outside the DEM ({_describe_extent(terrain, frame)})")
         return g
 
     def add(x, y, z, lat, lon, alt, fr, cmd, where):
@@ -487,9 +487,20 @@ def _listing(table: dict) -> str:
     return ", ".join(str(c) for c in sorted(table))
 
 
-def _describe_extent(terrain) -> str:
+def _describe_extent(terrain, frame=None) -> str:
+    """What the DEM covers, in the frame's metres and, given the frame, roughly in degrees.
+
+    The DEM as flightcheck holds it: resampled onto a rectangle of the frame, which for a raster in
+    another CRS is inside the raster's own outline, so a point near that outline may be outside it.
+    """
     x0, x1, y0, y1 = terrain.extent
-    return f"{terrain.source} covers x {x0:.0f}..{x1:.0f} m, y {y0:.0f}..{y1:.0f} m"
+    text = f"{terrain.source} covers x {x0:.0f}..{x1:.0f} m, y {y0:.0f}..{y1:.0f} m"
+    if frame is not None:
+        lat, lon = frame.to_latlon(np.array([x0, x1, x1, x0]), np.array([y0, y0, y1, y1]))
+        if np.isfinite(lat).all() and np.isfinite(lon).all():
+            text += (f" of {frame.name or frame.crs}, about latitude {lat.min():.5f}..{lat.max():.5f}, longitude "
+                     f"{lon.min():.5f}..{lon.max():.5f}")
+    return text
 
 
 # --- JSON helpers ---------------------------------------------------------------------------------
@@ -916,7 +927,7 @@ def read_geojson_path(path: str | os.PathLike, frame, terrain=None) -> Mission:
             ground = terrain.height_at(x, y)
             if not math.isfinite(ground):
                 raise InputError(f"{src}: {key} ({lat:.7f}, {lon:.7f}) is outside the DEM "
-                                 f"({_describe_extent(terrain)}){_swapped_hint(lat, lon, frame, terrain)}")
+                                 f"({_describe_extent(terrain, frame)}){_swapped_hint(lat, lon, frame, terrain)}")
         z = alt if ref == "amsl" else (home_alt + alt if ref == "relative" else ground + alt)
         if pts and math.dist(pts[-1], (x, y, z)) < _SAME_POINT:
             continue

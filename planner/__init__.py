@@ -11,6 +11,10 @@ _jit_cache.configure()
 #: Public names and the module that owns each, imported on first use so that a command that
 #: only flies or verifies does not load the optimizers.
 _EXPORTS = {
+    "CheckReport": "planner.constraints",
+    "assert_feasible": "planner.constraints",
+    "check": "planner.constraints",
+    "check_track": "planner.constraints",
     "InputError": "planner.errors",
     "PathProblem": "planner.problem",
     "PlanResult": "planner.planning",

@@ -56,6 +56,9 @@ class CheckResult:
         The limits the run was smoothed, flown and judged with.
     subject : Subject or None
         What :func:`verify_subject` judged; None for a planned run.
+    output_notes : tuple of str
+        What :func:`write_outputs` could not write as asked for the ground station (a zone left out
+        of the geofence, a file left out), one sentence each: in ``verdict.json`` and the report.
     scenario : Scenario or None
         The scenario :func:`verify_subject` judged in (with the subject's geofence and
         endpoints, :func:`subject_scenario`), for the outputs; None for a planned run.
@@ -74,6 +77,7 @@ class CheckResult:
     limits: FlightLimits | None = None
     subject: object = None
     scenario: object = None
+    output_notes: tuple = ()
 
     @property
     def feasible(self) -> bool:
@@ -392,6 +396,7 @@ def verdict_document(scenario, result: CheckResult) -> dict:
         "subject": None if result.subject is None else {
             "kind": result.subject.kind, "source": result.subject.source, "description": result.subject.description,
             "notes": list(result.subject.notes)},
+        "output_notes": list(result.output_notes),
         "terrain": {"source": scenario.terrain.source, "crs": scenario.terrain.crs,
                     "cell_size_m": scenario.terrain.cell_size, "resampled_from": scenario.terrain.resampled_from,
                     "exactness": scenario.terrain.grid_statement()},
@@ -464,12 +469,13 @@ def write_outputs(scenario, result: CheckResult, output_dir) -> dict[str, Path]:
         end = subject.end if subject is not None and subject.end in ("land", "rtl") else "waypoint"
         # its altitudes measured as they were: above home, or above the terrain the vehicle knows (frame 10)
         altitude = {"relative": "relative", "terrain": "terrain_frame"}.get(getattr(subject, "altitude", ""), "amsl")
+        notes: list[str] = []
         try:
             if result.path is not None:
                 options, left_out = missions.mission_options(scenario, result.path, "qgc", altitude=altitude, end=end,
                                                              inclusion=inclusion, speed=_judged_speed(result),
                                                              rally_points=rally_points)
-                note_fence_left_out(left_out, "mission.plan")
+                notes += note_fence_left_out(left_out, "mission.plan")
                 files["mission"] = missions.write_qgc_plan(out / "mission.plan", result.path, scenario.frame,
                                                            scenario.terrain, **options)
             # the track flown: by the simulator, or by the vehicle whose log is judged
@@ -481,7 +487,9 @@ def write_outputs(scenario, result: CheckResult, output_dir) -> dict[str, Path]:
         except InputError as exc:
             import sys
 
-            print(f"flightcheck: note: not written for the ground station: {exc}", file=sys.stderr)
+            notes.append(f"not written for the ground station: {exc}")
+            print(f"flightcheck: note: {notes[-1]}", file=sys.stderr)
+        result = replace(result, output_notes=(*result.output_notes, *notes))
     files["report"] = atomic_write_text(out / "report.html", check_report_html(scenario, result))
     files["verdict"] = atomic_write_json(out / "verdict.json", verdict_document(scenario, result))
     # not removed (the folder may hold the very file judged), but not left to pass for this run's
@@ -502,14 +510,16 @@ def _judged_speed(result: CheckResult) -> float | None:
     return None if result.subject is None else result.subject.speed
 
 
-def note_fence_left_out(zones, file_name: str) -> None:
-    """Say which zones a mission's fence leaves out (:func:`flightcheck.missions.fence_zones`)."""
+def note_fence_left_out(zones, file_name: str) -> list[str]:
+    """Say which zones a mission's fence leaves out (:func:`flightcheck.missions.fence_zones`); the notes said."""
     import sys
 
-    for z in zones:
-        print(f"flightcheck: note: zone {z.describe()} is not in {file_name}'s geofence: the path crosses its "
-              f"outline under or over its band, or through a hole, without entering it, which a fence, from the "
-              f"ground up and without holes, would forbid", file=sys.stderr)
+    notes = [f"zone {z.describe()} is not in {file_name}'s geofence: the path crosses its outline under or over "
+             f"its band, or through a hole, without entering it, which a fence, from the ground up and without "
+             f"holes, would forbid" for z in zones]
+    for note in notes:
+        print(f"flightcheck: note: {note}", file=sys.stderr)
+    return notes
 
 
 #: Every file :func:`write_outputs` may write.

@@ -634,8 +634,9 @@ def banner_html(result) -> str:
                      f"a threat's margin taken against {BINDING_THREAT_SCALE_M:g} m.)")
     elif not v.limits:
         lines.append(_NO_TABLE_TRACK if v.stage == "track" else "Not flown: there is no limits table without a flight.")
-    if result.subject is not None and result.subject.notes:
-        lines.append("<b>Notes:</b> " + esc("; ".join(n.rstrip(".") for n in result.subject.notes)) + ".")
+    notes = [*(result.subject.notes if result.subject is not None else ()), *result.output_notes]
+    if notes:
+        lines.append("<b>Notes:</b> " + esc("; ".join(n.rstrip(".") for n in notes)) + ".")
     if result.wind is not None and result.limits is not None:
         speed = float(np.hypot(result.wind[0], result.wind[1]))
         if speed > result.limits.aircraft.max_speed:

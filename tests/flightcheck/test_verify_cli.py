@@ -512,6 +512,10 @@ def test_a_zone_the_path_flies_over_is_not_written_as_a_fence_it_would_breach(tm
     code, _, err = run(["verify", sc, plan, "--no-fly", "--output-dir", tmp_path / "out"], capsys)
     assert code == 0, err
     assert "zone 'under' (4-vertex polygon" in err and "is not in mission.plan's geofence" in err
+    # and where it stays said: the verdict and the report
+    (note,) = json.loads((tmp_path / "out" / "verdict.json").read_text())["output_notes"]
+    assert note.startswith("zone 'under' (4-vertex polygon") and "is not in mission.plan's geofence" in note
+    assert "is not in mission.plan&#x27;s geofence" in (tmp_path / "out" / "report.html").read_text()
     code, _, err = run(["verify", sc, tmp_path / "out" / "mission.plan", "--no-fly", "--output-dir", tmp_path / "b"],
                        capsys)
     assert code == 0, err

@@ -686,7 +686,8 @@ def _centre_latlon(shape, transform, crs) -> tuple[float, float]:
 
     x, y = transform @ (shape[1] / 2.0, shape[0] / 2.0)
     lon, lat = transformer(crs.to_wkt(), WGS84).transform(x, y)
-    return float(lat), float(lon)
+    # a degree raster may run past 180 (Fiji's, 179.95 to 180.05)
+    return float(lat), (float(lon) + 180.0) % 360.0 - 180.0
 
 
 def _resample(z, transform, crs, frame, cell_size, name, kind, height_unit) -> Terrain:
@@ -758,6 +759,9 @@ def _resample(z, transform, crs, frame, cell_size, name, kind, height_unit) -> T
     dst_transform = Affine(cell, 0.0, x0 - 0.5 * cell, 0.0, -cell, y_top + 0.5 * cell)
     inverse = transformer(frame.crs, src_wkt)
     to_pixel = ~transform
+    centre_lon = float((transform @ (ncols / 2.0, nrows / 2.0))[0])
+    # GDAL's warper likewise, for a geographic source: longitudes around the raster's centre
+    centred = {"CENTER_LONG": f"{centre_lon:.9f}"} if crs.is_geographic else {}
     out = np.empty((ny, nx))
     node_y = y_top - cell * np.arange(ny)
     for j0 in range(0, nx, WARP_STRIP):
@@ -768,13 +772,18 @@ def _resample(z, transform, crs, frame, cell_size, name, kind, height_unit) -> T
         # the source, so 1 is the true ratio)
         xs = x0 + cell * np.concatenate([np.full(ny, j0), np.full(ny, j1 - 1), np.arange(j0, j1), np.arange(j0, j1)])
         ys = np.concatenate([node_y, node_y, np.full(j1 - j0, node_y[0]), np.full(j1 - j0, node_y[-1])])
-        pc, pr = to_pixel @ inverse.transform(xs, ys)
+        lon, lat = inverse.transform(xs, ys)
+        if crs.is_geographic:
+            # PROJ gives longitudes in -180..180: a raster that crosses the antimeridian (179.9 to 180.1) has
+            # its eastern columns at 180.05, not -179.95
+            lon = centre_lon + (np.asarray(lon) - centre_lon + 180.0) % 360.0 - 180.0
+        pc, pr = to_pixel @ (lon, lat)
         c0, c1 = max(int(np.floor(np.min(pc))) - 2, 0), min(int(np.ceil(np.max(pc))) + 2, ncols)
         r0, r1 = max(int(np.floor(np.min(pr))) - 2, 0), min(int(np.ceil(np.max(pr))) + 2, nrows)
         strip = np.full((ny, j1 - j0), np.nan)
         reproject(np.ascontiguousarray(z[r0:r1, c0:c1]), strip, src_transform=transform @ Affine.translation(c0, r0),
                   src_crs=src_wkt, dst_transform=dst_transform @ Affine.translation(j0, 0), dst_crs=frame.crs,
-                  dst_nodata=np.nan, resampling=Resampling.bilinear, XSCALE=1, YSCALE=1)
+                  dst_nodata=np.nan, resampling=Resampling.bilinear, XSCALE=1, YSCALE=1, **centred)
         out[:, j0:j1] = strip
     missing = int(np.count_nonzero(~np.isfinite(out)))
     if missing:

@@ -537,8 +537,6 @@ def test_filled_voids_are_counted_and_said_in_the_grid_statement(tmp_path):
     # a local engineering grid, as a tile list (a single untagged-like file reads as x/y metres)
     ('LOCAL_CS["arbitrary",UNIT["metre",1],AXIS["X",EAST],AXIS["Y",NORTH]]', from_origin(0.0, 1000.0, 30.0, 30.0),
      None, "is not a geographic or projected one"),
-    # half a degree past the antimeridian, onto Web Mercator: GDAL finds no pixel to warp
-    ("EPSG:4326", from_origin(-180.5, -80.5, 1 / 1200, 1 / 1200), "EPSG:3857", "GDAL cannot resample it"),
 ])
 def test_a_dem_whose_crs_leads_nowhere_on_the_earth_is_one_line_naming_it(tmp_path, crs, transform, frame, needle):
     a = write_tif(tmp_path / "a.tif", np.full((41, 41), 300.0, np.float32), crs, transform)
@@ -547,6 +545,20 @@ def test_a_dem_whose_crs_leads_nowhere_on_the_earth_is_one_line_naming_it(tmp_pa
     with pytest.raises(InputError, match="a.tif") as info:
         load_dem(paths if len(paths) > 1 else a, frame=None if frame is None else Frame.of(frame))
     assert needle in str(info.value) and "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("west, frame", [(179.95, None), (179.95, "EPSG:32760"), (-180.5, "EPSG:3857")])
+def test_a_degree_raster_across_or_past_the_antimeridian_resamples_where_its_columns_are(tmp_path, west, frame):
+    # Fiji's DEM runs from 179.95 to 180.05; PROJ gives the frame's points east of 180 as -179.97
+    cols = np.arange(121)
+    z = np.tile(300.0 + cols, (121, 1)).astype(np.float32)  # 1 m a column, rising eastwards
+    a = write_tif(tmp_path / "a.tif", z, "EPSG:4326", from_origin(west, -16.75, 1 / 1200, 1 / 1200))
+    terrain = load_dem(a, frame=None if frame is None else Frame.of(frame))
+    where = Frame.of(terrain.crs)
+    for col in (20.5, 60.5, 100.5):  # pixel centres, the last east of the antimeridian for Fiji's
+        lon = west + col / 1200
+        x, y = where.to_xy(-16.80, (lon + 180.0) % 360.0 - 180.0)
+        assert terrain.height_at(float(x), float(y)) == pytest.approx(300.0 + col - 0.5, abs=0.05)
 
 
 def test_complex_heights_with_a_crs_are_refused_as_the_plain_readers_refuse_them(tmp_path):

@@ -899,6 +899,7 @@ def read_geojson_path(path: str | os.PathLike, frame, terrain=None) -> Mission:
     if len(coords) < 2:
         raise InputError(f"{src}: {where}.coordinates must hold at least 2 positions, got {len(coords)}")
     ref = props.get("altitude_ref", "amsl")
+    ref = ref.lower() if isinstance(ref, str) else ref  # "AGL", as the acronym is written
     ref = "terrain" if ref == "agl" else ref  # the word zones and the scenario's positions use
     if ref not in GEOJSON_ALTITUDE_REFS:
         raise InputError(f"{src}: properties.altitude_ref is {json.dumps(ref)}; expected one of "

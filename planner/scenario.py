@@ -18,7 +18,7 @@ from planner.errors import InputError, short_repr
 from planner.geo import Frame
 from planner.terrain import HEIGHT_UNIT_NAMES, Peak, Terrain, load_dem, peaks_terrain
 from planner.threats import SHAPES, Threat, ThreatArrays, finite_real
-from planner.zones import Zone, read_zones
+from planner.zones import ALTITUDE_REFS, Zone, read_zones
 
 ENCODINGS = ("cartesian", "line", "spherical")
 #: Largest size of any number in a scenario (m, m/s, ...): beyond any map, and its square cannot overflow.
@@ -29,8 +29,6 @@ MAX_WIND = 100.0
 #: Most points of a synthetic ``peaks`` terrain table (10 000 000: 80 MB a grid, 3 162 x 3 162).
 MAX_PEAKS_POINTS = 10_000_000
 TURBULENCE = ("none", "light", "moderate", "severe")
-#: What a height given with ``lat_lon_alt`` (or ``position``) is above: the datum or the terrain there.
-ALTITUDE_REFS = ("amsl", "agl")
 #: ``[cost].weights``: ``ω`` of the length, height and threat terms.
 DEFAULT_WEIGHTS = (0.5, 0.3, 0.2)
 #: Most free waypoints, and most samples per segment, a scenario may ask for.
@@ -366,10 +364,12 @@ class TomlReader:
         return tuple(float(e) for e in v)
 
     def choice(self, t: dict, key: str, name: str, options, default: str) -> str:
+        """One of ``options``, in any case ("AGL" for "agl"), as the option is spelt."""
         v = t.get(key, default)
-        if v not in options:
+        folded = {o.lower(): o for o in options}
+        if not isinstance(v, str) or v.lower() not in folded:
             raise self.fail(name, f"must be one of {', '.join(options)}", v)
-        return v
+        return folded[v.lower()]
 
     def string(self, t: dict, key: str, name: str, default: str | None = None) -> str:
         if key not in t:

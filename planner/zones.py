@@ -17,6 +17,8 @@ import numpy as np
 
 from planner.errors import InputError
 
+#: What a height is above: the datum (AMSL) or the terrain under the point (AGL), for a zone's band and
+#: for a scenario's ``lat_lon_alt`` positions.
 ALTITUDE_REFS = ("amsl", "agl")
 #: Largest coordinate of a zone vertex, m (as any number of a scenario).
 MAX_COORDINATE = 1e9

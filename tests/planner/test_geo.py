@@ -164,6 +164,9 @@ def test_altitude_ref_agl_adds_the_terrain_height_there(dem):
     # and for x/y positions too
     sc2 = Scenario.load(site(dem, start=f'position = [{x!r}, {y!r}, 120.0]\naltitude_ref = "agl"'))
     assert sc2.start[2] == pytest.approx(z, abs=1e-9)
+    # the acronym as it is usually written
+    sc3 = Scenario.load(site(dem, start='lat_lon_alt = [36.55, -84.35, 120.0]\naltitude_ref = "AGL"'))
+    assert sc3.start[2] == z
 
 
 def test_a_threat_given_by_lat_lon(dem):

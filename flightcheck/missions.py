@@ -340,12 +340,13 @@ def _fly(items: list[_Item], home, frame, terrain, src: str, no_home: str = "the
     notes: list[str] = []
     home_z = None  # the altitude the mission flies from, once worked out
 
-    def ground_at(x, y, what):
+    def ground_at(x, y, what, latlon=None):
         if terrain is None:
             return math.nan
         g = terrain.height_at(x, y)
         if not math.isfinite(g):
-            raise InputError(f"{src}: {what} is outside the DEM ({_describe_extent(terrain, frame)})")
+            hint = "" if latlon is None else _swapped_hint(*latlon, frame, terrain, "a mission gives latitude first")
+            raise InputError(f"{src}: {what} is outside the DEM ({_describe_extent(terrain, frame)}){hint}")
         return g
 
     def add(x, y, z, lat, lon, alt, fr, cmd, where):
@@ -428,7 +429,7 @@ def _fly(items: list[_Item], home, frame, terrain, src: str, no_home: str = "the
             if not pts:
                 raise InputError(f"{src}: {what} lands before the vehicle has flown anywhere")
             x, y = _on_map(terrain, frame.point_xy(lat, lon, f"{src}: {what}"))
-            ground_at(x, y, f"{what} at ({lat:.7f}, {lon:.7f})")
+            ground_at(x, y, f"{what} at ({lat:.7f}, {lon:.7f})", (lat, lon))
             z = pts[-1][2]
             add(x, y, z, lat, lon, z, 0, c, it.where)
             ended = it
@@ -442,7 +443,7 @@ def _fly(items: list[_Item], home, frame, terrain, src: str, no_home: str = "the
                 raise InputError(f"{src}: {what} circles at radius {radius:g} m; flightcheck flies a loiter only "
                                  f"as a hover at its point (radius 0)")
         x, y = _on_map(terrain, frame.point_xy(lat, lon, f"{src}: {what}"))
-        ground = ground_at(x, y, f"{what} at ({lat:.7f}, {lon:.7f})")
+        ground = ground_at(x, y, f"{what} at ({lat:.7f}, {lon:.7f})", (lat, lon))
         kind = GLOBAL_FRAMES[it.frame]
         if kind == "amsl":
             z = alt
@@ -841,13 +842,14 @@ def read_waypoints(path: str | os.PathLike, frame, terrain) -> Mission:
 GEOJSON_ALTITUDE_REFS = ("amsl", "relative", "terrain")
 
 
-def _swapped_hint(lat: float, lon: float, frame, terrain) -> str:
+def _swapped_hint(lat: float, lon: float, frame, terrain, order: str = "GeoJSON gives [longitude, latitude, altitude]"
+                  ) -> str:
     """``"; swapped, it is on the DEM: …"`` when the point with latitude and longitude swapped is on the DEM, else ""."""
-    if not (abs(lon) <= 90.0 and abs(lat) <= 180.0):
+    if terrain is None or not (abs(lon) <= 90.0 and abs(lat) <= 180.0):
         return ""
     x, y = frame.to_xy(lon, lat)
     if math.isfinite(float(x)) and math.isfinite(float(y)) and math.isfinite(terrain.height_at(float(x), float(y))):
-        return "; swapped, it is on the DEM: GeoJSON gives [longitude, latitude, altitude]"
+        return f"; swapped, it is on the DEM: {order}"
     return ""
 
 

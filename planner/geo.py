@@ -163,6 +163,10 @@ class Frame:
             i = int(bad[0])
             how = (f"stretches distances by {100 * stretch[i]:+.1f} %" if np.isfinite(stretch[i])
                    else "cannot measure distances")
+            swapped = self._stretch(lon[i:i + 1], lat[i:i + 1]) if abs(lon[i]) <= 90.0 else None
+            if swapped is not None and abs(float(swapped[0])) <= MAX_SCALE_ERROR:
+                raise InputError(f"{key(i)} lies where {self.name or self.crs} {how}, and with latitude and "
+                                 f"longitude swapped it would lie where the frame measures metres: are they swapped?")
             raise InputError(f"{key(i)} lies where {self.name or self.crs} {how}, "
                              f"too far from the site to draw the polygon's edges in its metres; expected a polygon "
                              f"within a few hundred km of the site (clip it to the area the mission flies)")

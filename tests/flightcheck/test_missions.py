@@ -499,6 +499,9 @@ def bad_items():
                     r"mission.items\[1\] has command 4242, which flightcheck does not know"),
         "outside": ([item(22, 3, *WAYPOINTS[0]), item(16, 3, 46.6, 8.2, 40.0)],
                     r"mission.items\[1\] \(NAV_WAYPOINT\) at \(46.6000000, 8.2000000\) is outside the DEM"),
+        "swapped": ([item(22, 3, *WAYPOINTS[0]), item(16, 3, WAYPOINTS[1][1], WAYPOINTS[1][0], 40.0)],
+                    r"is outside the DEM \(.*, about latitude 46\.49\d+\.\.46\.50\d+, longitude 8\.18\d+\.\.8\.21\d+\); "
+                    r"swapped, it is on the DEM: a mission gives latitude first"),
         "no_position": ([item(22, 3, *WAYPOINTS[0]), item(16, 3, None, None, 40.0)],
                         r"mission.items\[1\] \(NAV_WAYPOINT\) has no position"),
         "loiter_radius": ([item(19, 3, *WAYPOINTS[0], p3=25.0)], r"circles at radius 25 m"),

@@ -528,6 +528,11 @@ def test_geojson_in_a_utm_frame_lands_where_pyproj_puts_it(tmp_path):
     ({"type": "Polygon", "coordinates": [[[8.0, 47.0], [20.5, 47.0], [20.5, 47.5], [8.0, 47.0]]]},
      r"z\.geojson: coordinates\[0\] point 1 \(lat 47, lon 20\.5\) lies where local plane at \(47, 8\) stretches "
      r"distances by \+1\.1 %"),
+    # [lat, lon] where GeoJSON has [lon, lat]
+    ({"type": "Polygon", "coordinates": [[[47.0, 8.0], [47.001, 8.0], [47.001, 8.001], [47.0, 8.0]]]},
+     r"z\.geojson: coordinates\[0\] point 0 \(lat 8, lon 47\) lies where local plane at \(47, 8\) stretches "
+     r"distances by .*, and with latitude and longitude swapped it would lie where the frame measures metres: are "
+     r"they swapped\?"),
     ({"type": "Feature", "properties": {"cieling": 200, "id": 7},
       "geometry": {"type": "Polygon", "coordinates": [[[8.0, 47.0], [8.001, 47.0], [8.001, 47.001], [8.0, 47.0]]]}},
      r"feature\.properties\.cieling is not a zone property; did you mean 'ceiling'\?"),

@@ -20,6 +20,14 @@ class Encoding:
     upper: np.ndarray
     n: int
 
+    def __post_init__(self) -> None:
+        # read-only: the box is the problem's (PathProblem.lower is this array), changed in place it would move
+        # every decoded waypoint
+        for name in ("lower", "upper"):
+            a = np.array(getattr(self, name), dtype=np.float64)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
     def decode(self, X: np.ndarray) -> np.ndarray:
         """Waypoints ``(pop, n, 3)``, m, of decision vectors ``X (pop, 3n)``."""
         raise NotImplementedError
@@ -55,6 +63,7 @@ class Line(Encoding):
     basis: np.ndarray = field(init=False, repr=False)  # (3, 3): rows along_dir, cross_dir and up
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         # the compiled decode takes C-ordered float64 on trust
         object.__setattr__(self, "base", np.ascontiguousarray(self.base, dtype=np.float64))
         object.__setattr__(self, "basis", np.array([self.along_dir, self.cross_dir, [0.0, 0.0, 1.0]], dtype=np.float64))

@@ -445,7 +445,7 @@ def _bounds(lower: object, upper: object) -> tuple[np.ndarray, np.ndarray]:
     if bad.size:
         i = int(bad[0])
         raise InputError(f"lower must be < upper in every dimension; violated in {bad.size} "
-                         f"dimension(s), first at index {i} (lower={lo[i]!r}, upper={hi[i]!r})")
+                         f"dimension(s), first at index {i} (lower={float(lo[i])!r}, upper={float(hi[i])!r})")
     return lo, hi
 
 

@@ -245,3 +245,13 @@ def test_line_decode_is_the_product_row_by_row(pop):
     assert np.array_equal(W, as_python)
     assert all(np.array_equal(W[p], enc.decode(X[p:p + 1])[0]) for p in range(pop))
     np.testing.assert_allclose(W, X.reshape(pop, enc.n, 3) @ enc.basis + enc.base, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("encoding", ["line", "cartesian", "spherical"])
+def test_the_box_is_read_only(encoding):
+    from planner import PathProblem, Scenario
+
+    problem = PathProblem(Scenario.load("paper-case1"), encoding)
+    for bound in (problem.lower, problem.upper, problem.encoding.lower):
+        with pytest.raises(ValueError, match="read-only"):
+            bound[0] = 5.0

@@ -53,7 +53,9 @@ class Limits:
     """Path limits (docs/model.md §6). Lengths and heights in m, angles in radians.
 
     Checked as the ``[limits]`` table is (a scenario built in code gets the same one-line errors):
-    ``max_turn`` in (0, π], ``max_climb`` in (0, π/2), the lengths finite and not negative.
+    ``max_turn`` in (0, π], ``max_climb`` in (0, π/2), the lengths (``min_segment``,
+    ``min_clearance``; ``max_length`` above 0) finite and not negative; ``ceiling`` any finite
+    height above the datum (below 0 by the Dead Sea), checked against the start and goal.
     """
 
     min_segment: float

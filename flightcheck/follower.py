@@ -26,7 +26,6 @@ from flightcheck.simulator import Simulator, geodetic, logged_power
 from planner._jit_cache import compiled, prefer_compiled, record_python
 from planner.constraints import require_scenario
 from planner.errors import InputError
-from planner.scenario import MAX_WIND
 from planner.seeding import check_seed
 
 __all__ = ["CRASH_AGL", "FollowerMargins", "GUST_TAU", "TURBULENCE_SIGMA", "fly", "geodetic"]
@@ -147,6 +146,12 @@ def _heading(scenario, trajectory) -> float:
     return math.atan2(vx, vy)
 
 
+#: The strongest steady wind :func:`fly` takes, m/s: a scenario's components of up to MAX_WIND (at most
+#: 173 m/s in all), turned and scaled up by a wind study's draw (by 1.25 at most), stay below it; beyond,
+#: it is a typo, not weather.
+MAX_FLIGHT_WIND = 350.0
+
+
 def _rng(rng, seed) -> np.random.Generator:
     """The one generator of a flight from ``rng`` or the deprecated ``seed``."""
     if seed is not None:
@@ -242,8 +247,9 @@ def fly(
     wind = np.asarray(scenario.flight.wind if wind is None else wind, dtype=float)
     if wind.shape != (3,):
         raise ValueError(f"wind must be 3 numbers (east, north, up) m/s, got shape {wind.shape}")
-    if not np.all(np.abs(wind) <= MAX_WIND):  # NaN too: a flight in it would be a verdict on a typo
-        raise InputError(f"wind must be three components E, N, U in m/s within +-{MAX_WIND:g}, got {wind.tolist()}")
+    if not float(np.linalg.norm(wind)) <= MAX_FLIGHT_WIND:  # NaN too: a flight in it would be a verdict on a typo
+        raise InputError(f"wind must be three finite components E, N, U in m/s, at most {MAX_FLIGHT_WIND:g} m/s in "
+                         f"all, got {wind.tolist()}")
     level = check_turbulence(scenario.flight.turbulence if turbulence is None else turbulence)
     substeps = max(1, round(1.0 / (rate * dt)))
     dt_outer = substeps * dt

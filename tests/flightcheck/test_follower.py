@@ -198,9 +198,10 @@ def test_turbulence_levels_are_the_scenarios_and_a_bad_one_is_an_input_error(sho
 
 
 @pytest.mark.parametrize("options, message", [
-    ({"wind": (math.nan, 0.0, 0.0)}, r"wind must be three components E, N, U in m/s within \+-100, got \[nan, 0\.0, 0\.0\]"),
-    ({"wind": (0.0, 0.0, math.inf)}, r"wind must be three components"),
-    ({"wind": (1000.0, 0.0, 0.0)}, r"wind must be three components"),
+    ({"wind": (math.nan, 0.0, 0.0)}, r"wind must be three finite components E, N, U in m/s, at most 350 m/s in all, "
+                                      r"got \[nan, 0\.0, 0\.0\]"),
+    ({"wind": (0.0, 0.0, math.inf)}, r"wind must be three finite components"),
+    ({"wind": (1000.0, 0.0, 0.0)}, r"wind must be three finite components"),
     ({"rng": -1}, r"seed must be a non-negative integer, a numpy\.random\.SeedSequence"),
     ({"rng": 1.5}, r"seed must be a non-negative integer"),
 ])
@@ -208,6 +209,16 @@ def test_a_wind_or_rng_no_flight_could_have_is_an_input_error_not_a_verdict(shor
     sc, _ = short_flight
     with pytest.raises(InputError, match=message):
         fly(sc, hold(sc.start, 1.0), **options)
+
+
+def test_every_wind_a_study_draws_around_a_scenario_s_wind_is_one_fly_takes():
+    from flightcheck.follower import MAX_FLIGHT_WIND
+    from flightcheck.montecarlo import draw_wind
+    from planner.scenario import MAX_WIND
+
+    strongest = max(math.hypot(*draw_wind((MAX_WIND, -MAX_WIND, MAX_WIND), ss))
+                    for ss in np.random.SeedSequence(3).spawn(2000))
+    assert 1.2 * math.sqrt(3) * MAX_WIND < strongest <= MAX_FLIGHT_WIND
 
 
 def test_a_flight_s_arrays_are_read_only(short_flight):

@@ -8,7 +8,7 @@ import numpy as np
 
 from planner._jit_cache import compiled, kernel
 from planner.constraints import (
-    SCALAR_CEILING,
+    SCALAR_HEIGHT_SCALE,
     SCALAR_LENGTH_SCALE,
     SCALAR_SAMPLES,
     SCALAR_WEIGHT_HEIGHT,
@@ -164,7 +164,7 @@ def population_kernel(P, ends, elev, blockmax, tc, tr, tcyl, tq, zone, scalars, 
     want_cost = cost.shape[0] > 0
     want_terms = terms.shape[0] > 0
     want_violations = violations.shape[0] > 0
-    L0, ceiling = scalars[SCALAR_LENGTH_SCALE], scalars[SCALAR_CEILING]
+    L0, ceiling = scalars[SCALAR_LENGTH_SCALE], scalars[SCALAR_HEIGHT_SCALE]
     w_length, w_height, w_threat = scalars[SCALAR_WEIGHT_LENGTH], scalars[SCALAR_WEIGHT_HEIGHT], scalars[SCALAR_WEIGHT_THREAT]
     # element loops, not slice assignments: numba's broadcasting assignment and its error message
     # cost more to compile than the rest of the kernel

@@ -54,8 +54,9 @@ class Limits:
 
     Checked as the ``[limits]`` table is (a scenario built in code gets the same one-line errors):
     ``max_turn`` in (0, π], ``max_climb`` in (0, π/2), the lengths (``min_segment``,
-    ``min_clearance``; ``max_length`` above 0) finite and not negative; ``ceiling`` any finite
-    height above the datum (below 0 by the Dead Sea), checked against the start and goal.
+    ``min_clearance``; ``max_length`` above 0) finite and not negative; ``ceiling`` finite and
+    above the datum (the cost's height term, mean altitude over the ceiling, is bounded only
+    then), checked against the start and goal.
     """
 
     min_segment: float
@@ -76,6 +77,8 @@ class Limits:
                 raise InputError(f"Limits.{name} must be at least 0 m, got {getattr(self, name):g}")
         if not self.max_length > 0:
             raise InputError(f"Limits.max_length must be above 0 m, got {self.max_length:g}")
+        if not self.ceiling > 0:
+            raise InputError(f"Limits.ceiling must be above 0 m (above the datum), got {self.ceiling:g}")
         # the angles are radians: a 60 given for 60 degrees would switch the check off without a word
         if not 0 < self.max_turn <= math.pi:
             raise InputError(f"Limits.max_turn must be in (0, pi] radians, got {self.max_turn:g} (math.radians of "
@@ -488,7 +491,9 @@ def _from_dict(doc: dict, source: str, base_dir: Path, endpoints: bool = True) -
         max_climb=math.radians(
             r.number(lt, "max_climb_deg", "[limits].max_climb_deg", lo=0, hi=90, lo_open=True, hi_open=True)
         ),
-        ceiling=r.number(lt, "ceiling", "[limits].ceiling"),
+        # the cost's height term is the mean altitude over the ceiling, both above the datum: bounded only for a
+        # ceiling above it
+        ceiling=r.number(lt, "ceiling", "[limits].ceiling", lo=0, lo_open=True),
     )
 
     ct = r.table(doc, "cost", "cost", required=False)

@@ -10,7 +10,7 @@ import pytest
 
 from planner import constraints
 from planner.errors import InputError
-from planner.scenario import Scenario, builtin_descriptions, builtin_names
+from planner.scenario import Limits, Scenario, builtin_descriptions, builtin_names
 
 PAPER_CASES = ["paper-case1", "paper-case2", "paper-case3", "paper-case4"]
 
@@ -210,6 +210,15 @@ def test_missing_limits_table(tmp_path):
 def test_negative_min_clearance(tmp_path):
     msg = error_of(write(tmp_path, limits={"min_clearance": -5.0}))
     assert "scenario.toml" in msg and "[limits].min_clearance" in msg and "-5" in msg
+
+
+@pytest.mark.parametrize("value", [0.0, -50.0])
+def test_a_ceiling_at_or_below_the_datum_is_refused_in_the_file_and_in_code(tmp_path, value):
+    # the height term, mean altitude over the ceiling, would be -inf or reward climbing
+    msg = error_of(write(tmp_path, limits={"ceiling": value}))
+    assert f"[limits].ceiling must be in (0, inf), got {value:g}" in msg
+    with pytest.raises(InputError, match=r"Limits\.ceiling must be above 0 m \(above the datum\)"):
+        Limits(20.0, 2000.0, 20.0, 1.0, 0.5, value)
 
 
 @pytest.mark.parametrize("value", [90.0, 120.0, 0.0, -10.0])

@@ -315,8 +315,12 @@ def _pct_claim(cells, cases, baselines, field: str, text: str, lo: float, hi: fl
             parts.append(f"{c} vs {a}: {d:+.2f} %" if math.isfinite(d) else f"{c} vs {a}: no value")
             tests.append((row.get("p_value"), row.get("vs_schho")))
     finite = [v for v in values if math.isfinite(v)]
-    # a comparison without a value (no feasible best path, a mean of no runs) leaves the claim untested
-    holds = (min(finite) >= lo) if len(finite) == len(values) else None
+    # a comparison short of the claim refutes it; one without a value (no feasible best path, a mean of no
+    # runs) leaves a claim that every other comparison meets untested
+    if finite and min(finite) < lo:
+        holds = False
+    else:
+        holds = True if finite and len(finite) == len(values) else None
     measured = (f"{min(finite):+.2f} … {max(finite):+.2f} %" if finite else "no finite values")
     if len(finite) < len(values):
         measured += f" ({len(finite)} of {len(values)} comparisons measurable)"

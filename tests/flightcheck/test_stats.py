@@ -177,6 +177,11 @@ def test_claims_that_the_data_cannot_support_are_not_tested():
     claim = stats.claims(rows)[3]
     assert claim.holds is None and "12 of 16 comparisons measurable" in claim.measured
     assert "paper-case1 vs hho: no value" in claim.detail
+    # but a comparison that is measured and short of the claim refutes it, whatever is missing elsewhere
+    rows[6] = {**rows[6], "best_length_m": 990.0}  # paper-case2's HHO path: SCHHO's is 1 % longer
+    claim = stats.claims(rows)[3]
+    assert claim.holds is False and claim.verdict == "does not hold"
+    assert "12 of 16 comparisons measurable" in claim.measured and "paper-case2 vs hho: -1.01 %" in claim.detail
 
 
 def test_the_best_path_of_a_cell_without_a_feasible_run_has_no_length():

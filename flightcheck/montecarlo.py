@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flightcheck.stats import wilson_interval
+from planner.errors import InputError
 from planner.seeding import spawned
 
 __all__ = ["DIRECTION_SPREAD_DEG", "SPEED_SPREAD", "WindDraw", "WindStudy", "binding_limit", "draw_wind", "fly_draw",
@@ -94,6 +95,18 @@ class WindStudy:
         most = self.hungriest
         return (f"feasible in {self.passed} of {len(self.draws)} draws (95 % Wilson interval {lo:.2f}-{hi:.2f}); "
                 f"the most energy needed {most.verdict.metrics['energy_needed_wh']:.1f} Wh, in draw {most.index}")
+
+
+def refuse_identical_draws(samples: int, wind, turbulence: str, where: str) -> None:
+    """An InputError when ``samples`` > 1 draws would all fly the same: no steady wind to turn and no gusts.
+
+    The pass rate of K copies of one flight is not a rate of K trials, and its interval would be
+    K times too narrow. ``where`` names the scenario, for the message.
+    """
+    if samples > 1 and not any(float(c) != 0.0 for c in wind) and turbulence == "none":
+        raise InputError(f"{where}: --wind-samples {samples} with no wind and no turbulence (neither --wind, "
+                         f"--turbulence nor its [flight] table sets one) flies {samples} identical flights; give a "
+                         f"wind or a turbulence level for the draws to vary")
 
 
 def draw_wind(base_wind, ss: np.random.SeedSequence) -> tuple[float, float, float]:

@@ -105,6 +105,10 @@ def check_scenario(scenario, algorithm: str = "default", seed: int = 1, *, pop_s
     """
     require_scenario(scenario, "check_scenario", "the algorithm")
     _check_options(seed, turbulence, wind_samples, require)
+    steady, level = _weather(scenario, wind, turbulence)
+    from flightcheck.montecarlo import refuse_identical_draws
+
+    refuse_identical_draws(wind_samples, steady, level, scenario.source)
     say = progress or (lambda text: None)
     seeds = RunSeeds.of_check(seed)
     limits = FlightLimits.of(scenario)
@@ -116,7 +120,6 @@ def check_scenario(scenario, algorithm: str = "default", seed: int = 1, *, pop_s
     smoothed = smooth_stage(scenario, planned.output.waypoints, limits)
     stages.append(smoothed)
     trajectory = smoothed.output.trajectory
-    steady, level = _weather(scenario, wind, turbulence)
     flown, study = _fly(scenario, trajectory, limits, seeds, steady, level, wind_samples, require, workers, say)
     if flown is not None:
         stages.append(flown)
@@ -223,6 +226,10 @@ def verify_subject(scenario, subject, *, fly: bool = True, seed: int = 1, wind=N
     seeds = RunSeeds.of_check(seed)
     limits = FlightLimits.of(scenario)
     steady, level = _weather(scenario, wind, turbulence)
+    if fly:
+        from flightcheck.montecarlo import refuse_identical_draws
+
+        refuse_identical_draws(wind_samples, steady, level, scenario.source)
     P = np.asarray(subject.points, dtype=float)
     if fly and subject.kind == "path":
         _refuse_too_slow(scenario, limits, float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()),

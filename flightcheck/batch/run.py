@@ -328,6 +328,13 @@ def run_batch(
     protocols = list(dict.fromkeys(protocols))
     for p in protocols:
         settings.limits(p)
+    if settings.stage == "fly":
+        from flightcheck.montecarlo import refuse_identical_draws
+
+        for s in loaded:
+            wind = s.flight.wind if settings.wind is None else settings.wind
+            turbulence = s.flight.turbulence if settings.turbulence is None else settings.turbulence
+            refuse_identical_draws(settings.wind_samples, wind, turbulence, s.source)
     tasks = path_grid(loaded, algorithms, runs, protocols, settings)
     manifest = {
         "kind": "paths",

@@ -7,6 +7,7 @@ import pytest
 
 from flightcheck.montecarlo import binding_limit, draw_wind
 from flightcheck.stats import wilson_interval
+from planner.errors import InputError
 
 pytestmark = [pytest.mark.jsbsim, pytest.mark.casadi, pytest.mark.slow]
 
@@ -103,3 +104,26 @@ def test_require_accepts_a_lower_bound(study_run):
     assert not strict.feasible and lenient.feasible  # lower bound 0.76
     assert _study_verdict(strict).violations[0].constraint == "wind"
     assert binding_limit(V(True)) == (None, float("inf"))
+
+
+def test_draws_that_would_all_fly_the_same_are_refused_before_any_work(tmp_path, capsys):
+    from flightcheck.batch import Settings, run_batch
+    from flightcheck.cli import main
+    from flightcheck.montecarlo import refuse_identical_draws
+
+    refuse_identical_draws(1, (0.0, 0.0, 0.0), "none", "s.toml")  # one flight is one flight
+    refuse_identical_draws(3, (0.0, 0.0, 0.0), "light", "s.toml")  # gusts vary
+    refuse_identical_draws(3, (-4.0, 0.0, 0.0), "none", "s.toml")  # the wind is turned and scaled
+    with pytest.raises(InputError, match=r"s\.toml: --wind-samples 3 with no wind and no turbulence .* flies 3 "
+                                         r"identical flights"):
+        refuse_identical_draws(3, (0.0, 0.0, 0.0), "none", "s.toml")
+    for argv in (["check", "paper-case1", "--wind-samples", "3", "--output-dir", str(tmp_path / "c")],
+                 ["batch", "paper-case1", "--algorithms", "pso", "--runs", "1", "--stage", "fly", "--wind-samples",
+                  "2", "--output-dir", str(tmp_path / "b")]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert "identical flights" in err and err.count("\n") == 1, err
+        assert not any(tmp_path.rglob("*.json")), argv  # refused before anything was planned or written
+    with pytest.raises(InputError, match="identical flights"):
+        run_batch(["paper-case1"], algorithms=["pso"], runs=1, settings=Settings(stage="fly", wind_samples=2),
+                  output_dir=tmp_path / "api", workers=1)

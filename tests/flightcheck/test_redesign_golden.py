@@ -118,7 +118,8 @@ def test_fly_batch_is_unchanged(tmp_path):
     from flightcheck.batch import Settings, run_batch
 
     out = run_batch(["paper-case1"], algorithms=["schho", "pso"], runs=1,
-                    settings=Settings(stage="fly", pop_size=20, iterations=60, wind_samples=2, memory=False),
+                    settings=Settings(stage="fly", pop_size=20, iterations=60, wind_samples=2, turbulence="light",
+                                      memory=False),
                     output_dir=tmp_path, workers=1, write_report=False)
     compare("batch/fly", [[list(_field(r, "key")), *(_field(r, k) for k in ("cost", "passed", "flight_min_clearance",
                                                                           "energy_wh", "flight_time"))]

@@ -367,10 +367,12 @@ def dask_executor(address: str, scenarios: dict | None = None, *, worker_wait: f
         raise InputError(f"cannot connect to the Dask scheduler at {address}: {type(exc).__name__}: "
                          f"{str(exc).splitlines()[0] if str(exc) else 'no answer a Dask scheduler gives'}") from None
     # a lost scheduler is the batch's one-line error (DaskWatch); the client's own account of its
-    # reconnection attempts is a page of traceback
-    quiet = logging.getLogger("distributed.client")
-    level = quiet.level
-    quiet.setLevel(logging.CRITICAL)
+    # reconnection attempts is a page of traceback, and so is the event loop's of each future the
+    # batch cancels when it ends early (distributed's concurrent.futures bridge raises in a callback)
+    quiet = [logging.getLogger(name) for name in ("distributed.client", "tornado.application")]
+    levels = [q.level for q in quiet]
+    for q in quiet:
+        q.setLevel(logging.CRITICAL)
     try:
         watch = DaskWatch(client, address, worker_wait, log)
         table = None
@@ -384,7 +386,8 @@ def dask_executor(address: str, scenarios: dict | None = None, *, worker_wait: f
     finally:
         with contextlib.suppress(Exception):  # a scheduler already gone
             client.close(timeout=DASK_CONNECT_TIMEOUT)
-        quiet.setLevel(level)
+        for q, level in zip(quiet, levels):
+            q.setLevel(level)
 
 
 #: What :func:`_run_on_worker` returns first in place of records, on a worker that runs other code.

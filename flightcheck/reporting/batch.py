@@ -467,9 +467,13 @@ def _settings_lines(manifest) -> list[str]:
     lines.append(f"base seed {s['seed']}; run seeds from SeedSequence(base, scenario, algorithm, run)")
     # batches from before trace_memory traced whenever they measured
     traced = s.get("trace_memory", s.get("memory", True))
-    lines.append("memory: " + ("not measured" if not s.get("memory", True) else
-                               "tracemalloc peak of a traced repetition of each run" if traced else
-                               "peak resident memory of the worker process during each run"))
+    dask = ["Dask" in str(e.get("workers", "")) for e in manifest.get("sessions", ()) if e.get("computed")]
+    lines.append("memory: " + (
+        "not measured" if not s.get("memory", True) else
+        "not measured (Dask workers: their threads share a process)" if dask and all(dask) else
+        ("tracemalloc peak of a traced repetition of each run" if traced else
+         "peak resident memory of the worker process during each run")
+        + (" (not measured for the runs done on Dask)" if any(dask) else "")))
     if s["stage"] == "fly":
         base = s.get("wind")
         if base is None and s.get("wind_speed"):  # batches from before the draws of check --wind-samples
@@ -507,8 +511,10 @@ _NOTES = [
     "Best length and best average height are those of the lowest-cost run's path, when it is feasible; the means are "
     "over feasible runs.",
     "Time is the optimizer's wall time per run. Memory (the measure is named in the settings above) is by default "
-    "the peak resident memory of the worker process during the run: the whole process, interpreter and numba's "
-    "kernels included, so it differs little between algorithms; with trace_memory it is the peak of "
+    "the peak resident memory of the worker process during the run: the whole process, interpreter, numba's "
+    "kernels and what earlier runs on the same worker loaded (CasADi and JSBSim once it has flown) included, so it "
+    "depends on which runs a worker did before, not only on the algorithm: compare algorithms by it within a "
+    "plan-stage batch, and by what each allocates with trace_memory; with trace_memory it is the peak of "
     "tracemalloc-traced allocations during a second, traced repetition of the run (Python and numpy allocations; "
     "numba's internal buffers are not seen). Neither is measured on Dask workers, whose threads share a process.",
     "A claim holds when SCHHO's measured advantage is at least the paper's lowest figure in every case and "

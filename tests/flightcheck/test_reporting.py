@@ -455,3 +455,19 @@ def test_an_algorithm_keeps_its_colour_in_every_batch_report_and_none_is_the_thr
     b = _colours(["hho", "pso", "sca", "schho", "woa", "cmaes", "newcomer"])
     assert a["pso"] == b["pso"] and a["schho"] == b["schho"]
     assert red not in b.values() and len(set(b.values())) == len(b)
+
+
+def test_the_batch_report_says_where_memory_was_not_measured():
+    base = {"scenarios": {"a": "a.toml"}, "algorithms": ["pso"], "runs": 1, "protocols": ["paper"],
+            "settings": {"stage": "plan", "pop_size": 30, "iterations": 200, "budget": 1, "seed": 1, "memory": True,
+                         "trace_memory": False}}
+    local = {"workers": "2 local process(es)", "computed": 3}
+    dask = {"workers": "the Dask cluster at tcp://127.0.0.1:8786", "computed": 3}
+
+    def memory(*sessions):
+        (line,) = [x for x in batch._settings_lines({**base, "sessions": list(sessions)}) if x.startswith("memory")]
+        return line
+
+    assert memory(local) == "memory: peak resident memory of the worker process during each run"
+    assert memory(dask) == "memory: not measured (Dask workers: their threads share a process)"
+    assert memory(local, dask).endswith("during each run (not measured for the runs done on Dask)")

@@ -140,11 +140,16 @@ def fig_best_paths_map(scenarios, cells, algorithms, protocols):
         F.terrain_map(ax, sc.terrain, max_cells=300, lines=8, fontsize=8)
         F.threat_footprints(ax, sc.threats, lw=0.8, colour="red")
         F.zone_footprints(ax, getattr(sc, "zones", ()), lw=0.8)
+        dashed = []
         for a in algorithms:
             if recs := cells.get((sc.name, p, a)):
                 w, feasible = _best_waypoints(recs)
-                ax.plot(w[:, 0], w[:, 1], marker="o", ms=2, lw=1.2, color=colours[a], **_path_style(a, feasible))
+                line, = ax.plot(w[:, 0], w[:, 1], marker="o", ms=2, lw=1.2, color=colours[a], **_path_style(a, feasible))
+                if not feasible:
+                    dashed.append(line)
         F.start_goal(ax, sc, size=7, labels=False)
+        if dashed and ax is not axes[0][0]:  # the first panel's legend has its own; the others say theirs
+            ax.legend(handles=dashed, fontsize=7, loc="best")
     # the legend's own entry: a dome's footprint is not where it can be flown through, only under
     axes[0][0].plot([], [], color="red", lw=0.8, label="threat's ground footprint (a dome's top can be flown over)")
     axes[0][0].legend(fontsize=7, loc="best")
@@ -612,7 +617,9 @@ def write_path_report(out: Path, scenarios, records, summary, claims: dict, mani
         report.section(f"Claims of the paper (docs/model.md §9), {_protocol(p)}", _CLAIM_HEAD,
                        [claim_cells(c) for c in cs],
                        ["fails" if c.holds is False else "holds" if c.holds else "" for c in cs],
-                       notes=[f"{c.claim}: {c.detail}" for c in cs if c.detail])
+                       notes=[f"{c.claim}: {c.detail}" for c in cs if c.detail],
+                       # sentences, not figures: they wrap, or the verdict is cut off at a laptop's width
+                       text_columns=(0, 1, 3))
     for sc in present:
         for p in protocols:
             rows = [_summary_cells(r) for r in summary if r["scenario"] == sc.name and r["protocol"] == p]

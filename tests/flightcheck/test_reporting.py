@@ -471,3 +471,18 @@ def test_the_batch_report_says_where_memory_was_not_measured():
     assert memory(local) == "memory: peak resident memory of the worker process during each run"
     assert memory(dask) == "memory: not measured (Dask workers: their threads share a process)"
     assert memory(local, dask).endswith("during each run (not measured for the runs done on Dask)")
+
+
+def test_an_infeasible_best_path_is_named_in_the_panel_it_is_drawn_in():
+    from tests.flightcheck.test_stats import rec
+
+    sc = Scenario.load("paper-case1")
+    line = [list(sc.start), [500.0, 500.0, 150.0], list(sc.goal)]
+    cells = {(sc.name, p, a): [rec(0, cost, ok, 1300.0, 60.0, 100, 0.1, None, algorithm=a, scenario=sc.name,
+                                   protocol=p, waypoints=line)]
+             for p, a, cost, ok in (("paper", "pso", 0.6, True), ("budget", "pso", 0.7, True),
+                                    ("budget", "sca", 12.0, False))}
+    fig = batch.fig_best_paths_map([sc], cells, ["pso", "sca"], ["paper", "budget"])
+    legends = [[t.get_text() for t in ax.get_legend().get_texts()] if ax.get_legend() else [] for ax in fig.axes
+               if ax.get_title()]
+    assert any("sca (infeasible: no feasible run)" in texts for texts in legends[1:]), legends

@@ -412,6 +412,9 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str] | None) -> int:
     argv = _join_negative_vectors(sys.argv[1:] if argv is None else list(argv))
     debug = "--debug" in argv
+    # a study's runs are recorded as they end: an interrupted one goes on from them
+    interrupted = "flightcheck: interrupted" + (" (the runs done so far are kept: --resume goes on from them)"
+                                                if argv and argv[0] in ("batch", "functions") else "")
     try:
         parser = build_parser()
         args, extra = parser.parse_known_args(argv)
@@ -429,7 +432,7 @@ def _main(argv: list[str] | None) -> int:
         print(f"flightcheck: error: {_one_line(str(exc))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print("flightcheck: interrupted", file=sys.stderr)
+        print(interrupted, file=sys.stderr)
         return 130
     except BrokenPipeError:
         # the reader of standard output left (`| head`): nothing more can reach it, and Python would
@@ -447,7 +450,7 @@ def _main(argv: list[str] | None) -> int:
             print(f"flightcheck: error: {_one_line(shown)}: {exc.strerror}", file=sys.stderr)
             return EXIT_BAD_INPUT
         if _interrupted(exc):
-            print("flightcheck: interrupted", file=sys.stderr)
+            print(interrupted, file=sys.stderr)
             return 130
         if debug:
             import traceback

@@ -644,7 +644,7 @@ def test_the_version_every_report_records_is_the_installed_package_s():
     assert flightcheck.__version__ == version("flightcheck")
 
 
-def test_a_ctrl_c_an_extension_turned_into_a_system_error_exits_130(capsys, monkeypatch):
+def test_a_ctrl_c_an_extension_turned_into_a_system_error_exits_130(capsys, monkeypatch, tmp_path):
     import flightcheck.cli as cli
 
     def interrupted_in_an_extension(args):
@@ -656,6 +656,11 @@ def test_a_ctrl_c_an_extension_turned_into_a_system_error_exits_130(capsys, monk
     monkeypatch.setitem(cli._COMMANDS, "scenarios", interrupted_in_an_extension)
     code, _, err = run(capsys, "scenarios")
     assert code == 130 and err.strip() == "flightcheck: interrupted"
+    # a study says how to go on
+    monkeypatch.setitem(cli._COMMANDS, "functions", interrupted_in_an_extension)
+    code, _, err = run(capsys, "functions", "--runs", "1", "--output-dir", str(tmp_path / "out"))
+    assert code == 130 and err.strip() == ("flightcheck: interrupted (the runs done so far are kept: --resume goes on "
+                                           "from them)")
 
 
 @pytest.mark.parametrize("argv, message", [

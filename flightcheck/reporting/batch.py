@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 import warnings
 from pathlib import Path
 
@@ -85,6 +86,10 @@ def _cells(records) -> dict[tuple, list]:
 
 def _costs(recs) -> list[float]:
     return [np.nan if r.cost is None else r.cost for r in recs]
+
+
+#: The numbers in a violation's message (times, positions, amounts), which :func:`flown_limits_rows` counts apart from.
+_FIGURES = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 
 
 def _best_waypoints(recs) -> tuple[np.ndarray, bool]:
@@ -409,9 +414,15 @@ def flown_limits_rows(scenario, cells: dict, algorithms, protocols) -> tuple[lis
             clearance = least(r.flight_min_clearance for r in flights)
             energy = most(r.energy_wh for r in flights)
             needed = None if energy is None else env.energy_needed_wh(energy)
-            reasons = Counter(r.flight_violation or r.trajectory_violation or r.violation or "failed"
-                              for r in flights if not r.passed)
-            common = "" if not reasons else "%s (%d)" % reasons.most_common(1)[0]
+            said = [r.flight_violation or r.trajectory_violation or r.violation or "failed"
+                    for r in flights if not r.passed]
+            # counted by the words, not the numbers: each crash says its own time and place
+            kinds = Counter(_FIGURES.sub("#", m) for m in said)
+            if kinds:
+                kind, n = kinds.most_common(1)[0]
+                common = f"{n} of {len(said)}: {next(m for m in said if _FIGURES.sub('#', m) == kind)}"
+            else:
+                common = ""
             rows.append([p, a, str(len(flights)), f"{passed} of {len(flights)} ({lo:.2f}–{hi:.2f})",
                          fmt(clearance, ".1f"), fmt(None if clearance is None else clearance - floor, ".1f"),
                          fmt(needed, ".1f"), fmt(None if needed is None else env.battery_wh - needed, ".1f"),

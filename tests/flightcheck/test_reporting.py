@@ -294,8 +294,11 @@ def test_the_batch_summarises_the_limits_of_each_scenarios_flights(scenario):
     name = scenario.name
     cells = {(name, "paper", "schho"): [_record(name, "schho", True, 25.0, 20.0),
                                         _record(name, "schho", True, 30.0, 21.0)],
-             (name, "paper", "pso"): [_record(name, "pso", False, 15.0, 22.0, "too low"),
-                                      _record(name, "pso", False, 18.0, 19.0, "too low"),
+             (name, "paper", "pso"): [_record(name, "pso", False, 15.0, 22.0, "hit the terrain at t = 46.3 s at (455.1, "
+                                                                             "669.8, 55.7)"),
+                                      _record(name, "pso", False, 18.0, 19.0, "hit the terrain at t = 12.0 s at (1.0, "
+                                                                             "2.0, -3.5)"),
+                                      _record(name, "pso", False, 18.0, 19.0, "tilt 41.2 deg over the 35 deg limit"),
                                       _record(name, "pso", True, 40.0, 19.0)],
              (name, "paper", "woa"): [SimpleNamespace(wind_sample=None)]}
     rows, classes = batch.flown_limits_rows(scenario, cells, ["schho", "pso", "woa"], ["paper"])
@@ -306,8 +309,9 @@ def test_the_batch_summarises_the_limits_of_each_scenarios_flights(scenario):
     needed = 21.0 + env.battery_reserve * env.battery_wh
     assert schho["most energy needed, with the reserve (Wh)"] == f"{needed:.1f}"
     assert schho["energy margin (Wh)"] == f"{env.battery_wh - needed:.1f}"
-    assert pso["passed"].startswith("1 of 3") and pso["clearance margin (m)"] == "-5.0"
-    assert pso["most common failure"] == "too low (2)"
+    assert pso["passed"].startswith("1 of 4") and pso["clearance margin (m)"] == "-5.0"
+    # the same failure at another time and place is the same failure
+    assert pso["most common failure"] == "2 of 3: hit the terrain at t = 46.3 s at (455.1, 669.8, 55.7)"
 
 
 @pytest.mark.slow

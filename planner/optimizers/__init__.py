@@ -15,7 +15,9 @@ from planner.optimizers.base import (
     minimize,
     names,
     register,
+    unregister,
 )
 from planner.optimizers import cmaes, hho, pso, sca, schho, woa  # noqa: F401  (register the algorithms)
 
-__all__ = ["Optimizer", "OptimizeResult", "Status", "check_seed", "get", "minimize", "names", "register"]
+__all__ = ["Optimizer", "OptimizeResult", "Status", "check_seed", "get", "minimize", "names", "register",
+           "unregister"]

@@ -405,6 +405,26 @@ def register(cls: type[Optimizer]) -> type[Optimizer]:
     return cls
 
 
+def unregister(name: str) -> type[Optimizer]:
+    """Take the optimizer registered as ``name`` out of the registry, and return its class.
+
+    For a user's own optimizer, registered in a test fixture or a notebook cell that runs again;
+    the optimizers flightcheck ships are not taken out (the paper's presets and the default
+    planner name them).
+
+    Raises
+    ------
+    planner.errors.InputError
+        For a name not registered, or one of flightcheck's own.
+    """
+    cls = _REGISTRY.get(name)
+    if cls is None:
+        raise InputError(f"no optimizer is registered as {name!r}; registered: {', '.join(names())}")
+    if cls.__module__.startswith(f"{__package__}."):
+        raise InputError(f"optimizer {name!r} is one of flightcheck's own and stays registered")
+    return _REGISTRY.pop(name)
+
+
 def names() -> list[str]:
     """Registered optimizer names, sorted."""
     return sorted(_REGISTRY)

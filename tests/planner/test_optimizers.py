@@ -81,6 +81,23 @@ def test_every_optimizer_runs_at_its_smallest_population_and_refuses_less(name):
             minimize(sphere, *box(3), algorithm=name, pop_size=cls.min_pop_size - 1, iterations=3)
 
 
+def test_a_user_s_optimizer_can_be_registered_again_after_it_is_unregistered():
+    from planner.optimizers import unregister
+
+    class Mine(get("pso")):
+        name = "mine-for-a-test"
+
+    for _ in range(2):  # a fixture that runs once per test
+        register(Mine)
+        assert get("mine-for-a-test") is Mine and "mine-for-a-test" in names()
+        assert unregister("mine-for-a-test") is Mine and "mine-for-a-test" not in names()
+    with pytest.raises(InputError, match="no optimizer is registered as 'mine-for-a-test'"):
+        unregister("mine-for-a-test")
+    with pytest.raises(InputError, match="'pso' is one of flightcheck's own and stays registered"):
+        unregister("pso")
+    assert get("pso") is not None
+
+
 def test_register_rejects_non_optimizer():
     with pytest.raises(TypeError):
         register(object)  # type: ignore[arg-type]

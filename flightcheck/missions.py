@@ -853,6 +853,34 @@ def _swapped_hint(lat: float, lon: float, frame, terrain, order: str = "GeoJSON 
     return ""
 
 
+#: The geometries a GeoJSON path may be: a MultiLineString only as a LineString cut at the antimeridian.
+_PATH_GEOMETRIES = ("LineString", "MultiLineString")
+
+
+def _join_at_antimeridian(parts, src: str, where: str) -> list:
+    """A MultiLineString's parts as one list of positions: the inverse of :func:`_cut_at_antimeridian`.
+
+    Each part must go on from the one before across the antimeridian: the cut pair (±180° then
+    ∓180° at the same latitude and altitude) is dropped, or the last and first positions are
+    more than 180° of longitude apart. Anything else is several paths, which is refused.
+    """
+    if not parts or not all(isinstance(part, list) and part for part in parts):
+        raise InputError(f"{src}: {where}.coordinates must be a non-empty array of non-empty LineString arrays")
+    joined = list(parts[0])
+    for k, part in enumerate(parts[1:], start=1):
+        end, start = joined[-1], part[0]
+        ok = all(isinstance(c, list) and len(c) >= 2 and all(_is_number(v) for v in c) for c in (end, start))
+        if ok and abs(end[0]) == 180.0 and start[0] == -end[0] and list(start[1:]) == list(end[1:]):
+            joined.pop()
+            joined += part[1:]
+        elif ok and abs(start[0] - end[0]) > 180.0:
+            joined += part
+        else:
+            raise InputError(f"{src}: {where}.coordinates[{k}] does not go on from the part before across the "
+                             f"antimeridian; expected one path (a LineString, or one cut at 180° as RFC 7946 asks)")
+    return joined
+
+
 def read_geojson_path(path: str | os.PathLike, frame, terrain=None) -> Mission:
     """Read a path from GeoJSON: a LineString, or a Feature or FeatureCollection with one LineString.
 
@@ -877,7 +905,7 @@ def read_geojson_path(path: str | os.PathLike, frame, terrain=None) -> Mission:
         feats = _key(doc, "features", src, "the FeatureCollection", list, "an array")
         lines = [(k, f) for k, f in enumerate(feats)
                  if isinstance(f, dict) and isinstance(f.get("geometry"), dict)
-                 and f["geometry"].get("type") == "LineString"]
+                 and f["geometry"].get("type") in _PATH_GEOMETRIES]
         if len(lines) != 1:
             polygons = sum(1 for f in feats if isinstance(f, dict) and isinstance(f.get("geometry"), dict)
                            and f["geometry"].get("type") in ("Polygon", "MultiPolygon"))
@@ -892,12 +920,14 @@ def read_geojson_path(path: str | os.PathLike, frame, terrain=None) -> Mission:
         props, where = doc.get("properties") or {}, "geometry"
     else:
         geometry = doc
-    if geometry.get("type") != "LineString":
+    if geometry.get("type") not in _PATH_GEOMETRIES:
         raise InputError(f"{src}: {where} has type {json.dumps(geometry.get('type'))}; expected a LineString "
                          f"(or a Feature or FeatureCollection with one)")
     if not isinstance(props, dict):
         raise InputError(f"{src}: properties must be an object, got {_json_kind(props)}")
     coords = _key(geometry, "coordinates", src, where, list, "an array")
+    if geometry["type"] == "MultiLineString":
+        coords = _join_at_antimeridian(coords, src, where)
     if len(coords) < 2:
         raise InputError(f"{src}: {where}.coordinates must hold at least 2 positions, got {len(coords)}")
     ref = props.get("altitude_ref", "amsl")
@@ -1303,10 +1333,37 @@ def write_geojson_path(path: str | os.PathLike, points_xyz, frame, terrain=None,
             props["home_altitude"] = float(ground[0])
         alt = _measured(P[:, 2], ground, float(ground[0]), altitude)
     coords = [[float(lo), float(la), float(al)] for la, lo, al in zip(lat, lon, alt)]
-    doc = {"type": "FeatureCollection",
-           "features": [{"type": "Feature", "properties": props,
-                         "geometry": {"type": "LineString", "coordinates": coords}}]}
+    parts = _cut_at_antimeridian(coords)
+    geometry = ({"type": "LineString", "coordinates": parts[0]} if len(parts) == 1 else
+                {"type": "MultiLineString", "coordinates": parts})
+    doc = {"type": "FeatureCollection", "features": [{"type": "Feature", "properties": props, "geometry": geometry}]}
     return atomic_write_text(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
+
+
+def _cut_at_antimeridian(coords: list[list[float]]) -> list[list[list[float]]]:
+    """``[lon, lat, alt]`` positions as the parts RFC 7946 (§3.1.9) asks for: cut where they cross 180°.
+
+    A segment that jumps by more than 180° of longitude crosses the antimeridian: it ends its
+    part at ±180° and the next part begins at ∓180°, both at the latitude and altitude
+    interpolated there (linearly in degrees); :func:`read_geojson_path` drops that pair and
+    joins the parts back into the same positions. A path with a position exactly on the
+    antimeridian is written whole, as one LineString: a cut there could not be told from the
+    position itself.
+    """
+    parts = [[coords[0]]]
+    for a, b in zip(coords, coords[1:]):
+        jump = b[0] - a[0]
+        if abs(jump) > 180.0:
+            edge = math.copysign(180.0, a[0])  # the side a is on
+            f = (edge - a[0]) / (jump - math.copysign(360.0, jump))
+            if not 0.0 < f < 1.0:
+                return [coords]
+            lat = a[1] + f * (b[1] - a[1])
+            alt = a[2] + f * (b[2] - a[2])
+            parts[-1].append([edge, lat, alt])
+            parts.append([[-edge, lat, alt]])
+        parts[-1].append(b)
+    return parts
 
 
 def write_kml(path: str | os.PathLike, points_xyz, frame, name: str = "flightcheck path") -> Path:

@@ -450,6 +450,38 @@ def test_rally_points_are_read_noted_and_written_back_as_they_are(tmp_path):
         write_qgc_plan(tmp_path / "nan.plan", m.points, FRAME, terrain, rally_points=[(46.5, 8.2, float("nan"))])
 
 
+def test_a_path_across_the_antimeridian_is_cut_there_as_rfc_7946_asks_and_reads_back_whole(tmp_path):
+    fiji = Frame.of("EPSG:32760")
+    lat = [-16.80, -16.79, -16.805, -16.78, -16.80]
+    lon = [179.97, 179.995, -179.99, 179.998, -179.95]  # across, back, across again
+    x, y = fiji.to_xy(np.array(lat), np.array(lon))
+    P = np.column_stack([x, y, [40.0, 55.0, 60.0, 52.5, 45.0]])
+    path = write_geojson_path(tmp_path / "fiji.geojson", P, fiji)
+    geometry = json.loads(path.read_text())["features"][0]["geometry"]
+    assert geometry["type"] == "MultiLineString" and len(geometry["coordinates"]) == 4
+    for part in geometry["coordinates"]:
+        lons = [c[0] for c in part]
+        assert len(part) >= 2 and all(-180.0 <= v <= 180.0 for v in lons) and max(np.abs(np.diff(lons))) < 180.0
+    back = read_geojson_path(path, fiji)
+    np.testing.assert_array_equal(back.lat_lon_alt[:, 2], P[:, 2])
+    np.testing.assert_allclose(back.points, P, rtol=0, atol=1e-6)
+    # a position exactly on the antimeridian: written whole, as before
+    on = np.array([list(fiji.to_xy(-16.8, 179.99)), list(fiji.to_xy(-16.8, 180.0)), list(fiji.to_xy(-16.8, -179.99))])
+    whole = write_geojson_path(tmp_path / "on.geojson", np.column_stack([on, [40.0, 40.0, 40.0]]), fiji)
+    assert json.loads(whole.read_text())["features"][0]["geometry"]["type"] == "LineString"
+    # a path that does not cross stays one LineString
+    plain = write_geojson_path(tmp_path / "plain.geojson", P[:2], fiji)
+    assert json.loads(plain.read_text())["features"][0]["geometry"]["type"] == "LineString"
+    # two paths are not one
+    doc = json.loads(path.read_text())
+    doc["features"][0]["geometry"]["coordinates"] = [[[179.9, -16.8, 40.0], [179.91, -16.8, 40.0]],
+                                                      [[179.95, -16.7, 40.0], [179.96, -16.7, 40.0]]]
+    (tmp_path / "two.geojson").write_text(json.dumps(doc))
+    with pytest.raises(InputError, match=r"coordinates\[1\] does not go on from the part before across the "
+                                         r"antimeridian"):
+        read_geojson_path(tmp_path / "two.geojson", fiji)
+
+
 # --- bad input -------------------------------------------------------------------------------------
 
 

@@ -179,6 +179,8 @@ _FRAME_NAMES = {0: "GLOBAL", 1: "LOCAL_NED", 2: "MISSION", 3: "GLOBAL_RELATIVE_A
                 20: "LOCAL_FRD", 21: "LOCAL_FLU"}
 _INT_FRAMES = (5, 6, 11)
 
+#: Largest difference between a .plan item's shown altitude and its params[6] that is rounding, m.
+_ALTITUDE_AGREES = 0.01
 #: Vertices of the polygon inscribed in an inclusion circle (every edge inside the circle).
 INCLUSION_CIRCLE_VERTICES = 72
 #: Smallest geofence circle read, m: a smaller one's ring collapses to a point once projected.
@@ -624,6 +626,7 @@ def read_qgc_plan(path: str | os.PathLike, frame, terrain, extent=None) -> Missi
         speeds.append(_number(mission[k], src, f"mission.{k}") if k in mission else None)
 
     items = []
+    disagree: list[str] = []
     for i, raw in enumerate(raw_items):
         where = f"mission.items[{i}]"
         if not isinstance(raw, dict):
@@ -643,9 +646,18 @@ def read_qgc_plan(path: str | os.PathLike, frame, terrain, extent=None) -> Missi
                              f"got {len(params)}")
         values = tuple(_number(p, src, f"{where}.params[{k}]", null_ok=True) for k, p in enumerate(params))
         items.append(_Item(where, command, mav_frame, values))
+        # QGroundControl shows its Altitude (or AMSLAltAboveTerrain) and uploads params[6]: a file edited by hand
+        # can make them differ, and then the vehicle flies params[6], as flightcheck judges it
+        shown = raw.get("AMSLAltAboveTerrain") if raw.get("AltitudeMode") == 3 else raw.get("Altitude")
+        if _is_number(shown) and math.isfinite(values[6]) and abs(shown - values[6]) > _ALTITUDE_AGREES:
+            disagree.append(f"{where} (Altitude {shown:g} m, params[6] {values[6]:g} m)")
 
     pts, lla, frs, cmds, whs, end, notes, speed = _fly(items, home, frame, terrain, src, no_home)
     zones, circles, inclusion = _read_fence(doc.get("geoFence"), src, frame, terrain, extent, home, no_home)
+    if disagree:
+        notes = (*notes, f"{len(disagree)} item(s) show another altitude than they fly, first {disagree[0]}: the "
+                         f"vehicle flies params[6], which is judged; QGroundControl shows the other until the item "
+                         f"is edited")
     rally = _read_rally_points(doc.get("rallyPoints"), src)
     if rally:
         notes = (*notes, f"rallyPoints holds {len(rally)} point{'s' if len(rally) > 1 else ''}, written back with the "

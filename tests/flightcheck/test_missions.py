@@ -430,6 +430,20 @@ def test_a_fence_of_many_zones_keeps_each_once_and_the_near_repeats_of_none(tmp_
         assert same_ring(b.exterior, z.exterior, tol=1e-3)
 
 
+def test_an_item_that_shows_another_altitude_than_it_flies_is_noted(tmp_path):
+    terrain = plane_terrain()
+    shown = item(16, 3, *WAYPOINTS[1])
+    shown["Altitude"] = WAYPOINTS[1][2] + 400.0  # a hand edit of the shown value only
+    m = read_qgc_plan(write_doc(tmp_path, plan_doc([item(22, 3, *WAYPOINTS[0]), shown])), FRAME, terrain)
+    (note,) = [n for n in m.notes if "altitude than they fly" in n]
+    assert note.startswith("1 item(s) show another altitude than they fly, first mission.items[1] (Altitude 460 m, "
+                           "params[6] 60 m): the vehicle flies params[6], which is judged")
+    # what flightcheck writes agrees with itself, in every altitude mode
+    for altitude in ("amsl", "relative", "terrain", "terrain_frame"):
+        plan = write_qgc_plan(tmp_path / f"{altitude}.plan", path_over(terrain), FRAME, terrain, altitude=altitude)
+        assert not any("altitude than they fly" in n for n in read_qgc_plan(plan, FRAME, terrain).notes), altitude
+
+
 def test_rally_points_are_read_noted_and_written_back_as_they_are(tmp_path):
     terrain = plane_terrain()
     rally = [[46.501, 8.201, 40.0], [46.4995, 8.1987, 32.5]]

@@ -680,12 +680,12 @@ def fig_function_convergence(records, algorithms, variant, dim):
     fig, panels = _function_panels(records, algorithms, variant, dim, f"{variant} functions, n = {dim}: "
                                    "median best-so-far (line), interquartile range (band)")
     for ax, recs in panels:
+        floor = _zero_floor(v for rs in recs.values() for r in rs for v in (r.history or ()))
         for a, rs in recs.items():
-            # the optimum is 0: clip where a log axis still has room
-            _convergence(ax, rs, colours[a], a, floor=1e-300)
+            _convergence(ax, rs, colours[a], a, floor=floor)
         ax.set_yscale("log")
         ax.set_xlabel("evaluations (nfev)", fontsize=8)
-        ax.set_ylabel("best f so far (optimum 0; 0 drawn at 1e-300)", fontsize=7)
+        ax.set_ylabel(f"best f so far (optimum 0; 0 drawn at {floor:.0e})", fontsize=7)
     panels[0][0].legend(fontsize=7)
     return fig
 
@@ -696,12 +696,22 @@ def fig_function_boxplots(records, algorithms, variant, dim):
     fig, panels = _function_panels(records, algorithms, variant, dim,
                                    f"{variant} functions, n = {dim}: final best value of every run")
     for ax, recs in panels:
-        data = {a: np.maximum(_costs(rs), 1e-300) for a, rs in recs.items()}  # NaN (no value) stays NaN
+        floor = _zero_floor(c for rs in recs.values() for c in _costs(rs))
+        data = {a: np.maximum(_costs(rs), floor) for a, rs in recs.items()}  # NaN (no value) stays NaN
         _boxplot(ax, data, colours)
         if data:
             ax.set_yscale("log")
-        ax.set_ylabel("final best f (optimum 0; 0 drawn at 1e-300)", fontsize=7)
+        ax.set_ylabel(f"final best f (optimum 0; 0 drawn at {floor:.0e})", fontsize=7)
     return fig
+
+
+def _zero_floor(values) -> float:
+    """Where a log axis draws the optimum 0: a decade below the panel's smallest positive value (1e-16 without one).
+
+    Lower, a single run that reached 0 would stretch the axis over hundreds of empty decades.
+    """
+    positive = [v for v in values if v is not None and math.isfinite(v) and v > 0]
+    return 10.0 ** (math.floor(math.log10(min(positive))) - 1) if positive else 1e-16
 
 
 _FUNCTION_HEAD = ("function", "n", "algorithm", "best", "mean", "std", "median", "mean nfev", "time (s)",

@@ -490,3 +490,9 @@ def test_an_infeasible_best_path_is_named_in_the_panel_it_is_drawn_in():
     legends = [[t.get_text() for t in ax.get_legend().get_texts()] if ax.get_legend() else [] for ax in fig.axes
                if ax.get_title()]
     assert any("sca (infeasible: no feasible run)" in texts for texts in legends[1:]), legends
+
+
+def test_a_function_panel_draws_the_optimum_a_decade_below_its_smallest_value():
+    assert batch._zero_floor([0.0, 3.2e-15, 0.5, float("nan"), None]) == 1e-16
+    assert batch._zero_floor([0.0, 0.0]) == 1e-16
+    assert batch._zero_floor([12.0]) == 1.0

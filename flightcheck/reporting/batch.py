@@ -281,10 +281,18 @@ def _bars(ax, scenarios, algorithms, protocol, rows, column, colours, marker_col
 
     for k, a in enumerate(algorithms):
         offset = x + (k - (len(algorithms) - 1) / 2) * width
-        ax.bar(offset, values(column), width, color=colours[a], label=a, alpha=0.8)
+        heights = values(column)
+        ax.bar(offset, heights, width, color=colours[a], label=a, alpha=0.8)
         if marker_column:
             ax.plot(offset, values(marker_column), "k_", ms=8)
+        # a missing bar is said so where it would stand: no feasible run, or nothing measured
+        for sc, xk, h in zip(scenarios, offset, heights):
+            if not math.isfinite(h) and (sc.name, protocol, a) in rows:
+                ax.annotate("none", (xk, 0.0), xycoords=("data", "axes fraction"), xytext=(0, 3),
+                            textcoords="offset points", ha="center", va="bottom", fontsize=7, rotation=90,
+                            color=colours[a])
     ax.set_xticks(x, [s.name for s in scenarios], fontsize=8)
+    ax.set_xlim(-0.5, len(scenarios) - 0.5)  # every algorithm's place, a missing bar's too
     ax.set_ylabel(ylabel, fontsize=8)
     ax.tick_params(labelsize=7)
 

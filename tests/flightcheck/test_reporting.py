@@ -496,3 +496,16 @@ def test_a_function_panel_draws_the_optimum_a_decade_below_its_smallest_value():
     assert batch._zero_floor([0.0, 3.2e-15, 0.5, float("nan"), None]) == 1e-16
     assert batch._zero_floor([0.0, 0.0]) == 1e-16
     assert batch._zero_floor([12.0]) == 1.0
+
+
+def test_a_bar_that_has_no_value_is_marked_where_it_would_stand():
+    sc, sc3 = Scenario.load("paper-case1"), Scenario.load("paper-case3")
+    row = {"protocol": "paper", "best_length_m": 1400.0, "mean_length_m": 1450.0}
+    summary = [{**row, "scenario": sc.name, "algorithm": "pso"},
+               {**row, "scenario": sc.name, "algorithm": "sca", "best_length_m": None, "mean_length_m": None},
+               {**row, "scenario": sc3.name, "algorithm": "pso"}, {**row, "scenario": sc3.name, "algorithm": "sca"}]
+    fig = batch.fig_metric([sc, sc3], summary, ["pso", "sca"], ["paper"], "best_length_m", "mean_length_m",
+                           "length (m)", "best length")
+    ax = fig.axes[0]
+    (mark,) = [t for t in ax.texts if t.get_text() == "none"]
+    assert mark.xy[0] == pytest.approx(0.2) and ax.get_xlim() == (-0.5, 1.5)

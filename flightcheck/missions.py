@@ -1520,39 +1520,39 @@ def _read_ulog(path: Path, frame):
     except Exception as exc:  # pyulog raises ULogException, struct.error, ValueError ... on a bad file
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise InputError(f"{path}: not a readable ULog file ({msg})") from None
-    by_name = {}
-    for d in log.data_list:
-        if d.name in TRACK_TOPICS and (d.name not in by_name or d.multi_id < by_name[d.name].multi_id):
-            by_name[d.name] = d
-    for topic in TRACK_TOPICS:
-        if topic not in by_name:
-            continue
-        data = by_name[topic].data
-        got = _ulog_positions(path, topic, data)
+    # every instance of every position topic, in order of preference: a GPS whose global position estimate
+    # never converged, or a second receiver when the first had no fix, still gives the track
+    found = sorted((d for d in log.data_list if d.name in TRACK_TOPICS),
+                   key=lambda d: (TRACK_TOPICS.index(d.name), d.multi_id))
+    why = []
+    for d in found:
+        topic = d.name if d.multi_id == 0 else f"{d.name} (instance {d.multi_id})"
+        got = _ulog_positions(path, topic, d.data)
         if got is None:
             continue
         ts, lat, lon, alt = got
         keep = np.isfinite(lat) & np.isfinite(lon) & np.isfinite(alt)
         for flag in ("lat_lon_valid", "alt_valid"):
-            if flag in data:
-                keep &= data[flag].astype(bool)
-        if "fix_type" in data:
-            keep &= data["fix_type"] >= 3
-        if not keep.any():
-            raise InputError(f"{path}: topic {topic} has no valid position sample")
+            if flag in d.data:
+                keep &= d.data[flag].astype(bool)
+        if "fix_type" in d.data:
+            keep &= d.data["fix_type"] >= 3
         ts, lat, lon, alt = ts[keep], lat[keep], lon[keep], alt[keep]
         order = np.argsort(ts, kind="stable")
         ts, lat, lon, alt = ts[order], lat[order], lon[order], alt[order]
-        first = np.concatenate([[True], np.diff(ts) > 0])  # one sample per timestamp
+        first = np.concatenate([[True], np.diff(ts) > 0])[:len(ts)]  # one sample per timestamp
         ts, lat, lon, alt = ts[first], lat[first], lon[first], alt[first]
         if len(ts) < 2:
-            raise InputError(f"{path}: topic {topic} has {len(ts)} valid position sample at distinct times; a track "
-                             f"needs at least 2")
+            why.append(f"topic {topic} has {len(ts)} valid position sample{'' if len(ts) == 1 else 's'} at distinct "
+                       f"times")
+            continue
         t = (ts - ts[0]).astype(np.float64) * 1e-6  # unsigned and sorted: no difference wraps
         if t[-1] > MAX_CLOCK:
             raise InputError(f"{path}: topic {topic} spans {t[-1]:.3g} s; ULog timestamps are µs since boot, and a "
                              f"flight log spans at most {MAX_CLOCK:g} s")
         return t, _track_points(path, frame, lat, lon, alt, f"topic {topic}")
+    if why:
+        raise InputError(f"{path}: no position topic gives a track of at least 2 valid samples: {'; '.join(why)}")
     raise InputError(f"{path}: no position topic in this ULog; looked for {', '.join(TRACK_TOPICS)}")
 
 

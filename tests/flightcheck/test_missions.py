@@ -770,6 +770,26 @@ def test_ulog_vehicle_global_position_is_preferred(tmp_path):
     np.testing.assert_allclose(p, expected_track(), atol=1e-4)  # alt is a float32 in the log
 
 
+def test_a_global_position_that_never_converged_falls_back_to_the_gps(tmp_path):
+    gpos = [("uint64_t", "timestamp"), ("double", "lat"), ("double", "lon"), ("float", "alt"),
+            ("bool", "lat_lon_valid"), ("bool", "alt_valid")]
+    never = [(2_000_000 + 100_000 * k, lat, lon, alt, False, True) for k, (lat, lon, alt) in enumerate(TRACK)]
+    gps = [(2_000_000 + 200_000 * k, round(lat * 1e7), round(lon * 1e7), round(alt * 1e3), 3)
+           for k, (lat, lon, alt) in enumerate(TRACK)]
+    path = tmp_path / "flight.ulg"
+    path.write_bytes(ulog_bytes({"vehicle_global_position": (gpos, never), "vehicle_gps_position": (GPS_INT_FIELDS, gps)}))
+    t, p = read_track(path, FRAME)
+    np.testing.assert_allclose(t, [0.0, 0.2, 0.4, 0.6], atol=1e-12)
+    np.testing.assert_allclose(p, expected_track(), atol=0.02)
+    # none gives a track: each is named
+    path.write_bytes(ulog_bytes({"vehicle_global_position": (gpos, never),
+                                 "vehicle_gps_position": (GPS_INT_FIELDS, gps[:1])}))
+    with pytest.raises(InputError, match=r"no position topic gives a track of at least 2 valid samples: topic "
+                                         r"vehicle_global_position has 0 valid position samples at distinct times; "
+                                         r"topic vehicle_gps_position has 1 valid position sample"):
+        read_track(path, FRAME)
+
+
 @pytest.mark.parametrize("topic", ["vehicle_gps_position", "sensor_gps"])
 def test_ulog_falls_back_to_the_gps_topics(tmp_path, topic):
     old = GPS_INT_FIELDS

@@ -230,10 +230,12 @@ def mission_subject(path: Path, suffix: str, scenario) -> Subject:
     if suffix in (".ulg", ".csv"):
         times, points = missions.read_track(path, frame)
         what = "PX4 log" if suffix == ".ulg" else "flown track"
-        return Subject("track", str(path), f"{what}, {len(times)} samples over {times[-1] - times[0]:.1f} s", points,
-                       times=times, notes=("a track of positions only: the aircraft's speed, tilt, motors and "
-                                           "battery are not judged", "whether it reached the goal is not judged (a "
-                                           "log may go on to land or return); the metrics give how close it came"))
+        description = f"{what}, {len(times)} samples over {times[-1] - times[0]:.1f} s"
+        times, points, notes = _flown_part(times, points, scenario)
+        return Subject("track", str(path), description, points, times=times,
+                       notes=("a track of positions only: the aircraft's speed, tilt, motors and battery are not "
+                              "judged", "whether it reached the goal is not judged (a log may go on to land or "
+                              "return); the metrics give how close it came", *notes))
     if suffix == ".geojson":
         mission = missions.read_geojson_path(path, frame, scenario.terrain)
         what = "GeoJSON path"
@@ -283,6 +285,51 @@ def _mission_notes(mission, scenario) -> tuple[str, ...]:
         notes.append(f"the mission ends {away / 1000:.1f} km from where it starts, with no return: the energy "
                      f"check does not cover the way home")
     return tuple(notes)
+
+
+
+#: How far from where a log starts (or ends) its take-off (or landing) may drift, m, at least: farther,
+#: the log is flying, and judged as flown.
+TAKE_OFF_DRIFT = 10.0
+#: A pause between position samples this much longer than the log's usual interval (and at least
+#: :data:`GAP_S` seconds) is a gap, which the check can only bridge with a straight line.
+GAP_FACTOR, GAP_S = 10.0, 1.0
+
+
+def _flown_part(times: np.ndarray, points: np.ndarray, scenario) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    """A flown log without its take-off and landing legs, as a mission's path is judged without them; and notes.
+
+    The take-off is what the log flies before it first goes farther than ``max(min_segment,
+    TAKE_OFF_DRIFT)`` horizontally from where it starts (the climb from the pad, near vertical
+    and below the clearance floor at first), the landing what it flies after it last comes that
+    close to where it ends. A log that never goes that far is judged whole. Gaps are noted.
+    """
+    notes = []
+    reach = max(scenario.limits.min_segment, TAKE_OFF_DRIFT)
+    away_start = np.hypot(*(points[:, :2] - points[0, :2]).T) > reach
+    away_end = np.hypot(*(points[:, :2] - points[-1, :2]).T) > reach
+    if not away_start.any():
+        notes.append(f"the log stays within {reach:g} m of where it starts: judged whole, as a hover")
+    else:
+        # from the last sample near the pad, so that the departure is judged from where it begins
+        i0 = max(int(np.argmax(away_start)) - 1, 0)
+        i1 = min(len(points) - int(np.argmax(away_end[::-1])), len(points) - 1)
+        if i0 > 0:
+            notes.append(f"the take-off (the first {times[i0] - times[0]:.1f} s, within {reach:g} m of where the log "
+                         f"starts) is not part of the checked track, as a mission's take-off is not")
+        if i1 < len(points) - 1:
+            notes.append(f"the landing (the last {times[-1] - times[i1]:.1f} s, within {reach:g} m of where the log "
+                         f"ends) is not part of the checked track, as a mission's landing is not")
+        if i1 - i0 >= 1:
+            times, points = times[i0:i1 + 1], points[i0:i1 + 1]
+    dt = np.diff(times)
+    if dt.size:
+        gap = dt > max(GAP_S, GAP_FACTOR * float(np.median(dt)))
+        if gap.any():
+            k = int(np.argmax(np.where(gap, dt, -1.0)))
+            notes.append(f"the log has {int(gap.sum())} gap(s) without a position, the longest {dt[k]:.1f} s from "
+                         f"t = {times[k]:.1f} s: each is judged as a straight line across it")
+    return times, points, tuple(notes)
 
 
 #: How far (m) a mission may end from its start before the verdict notes that the way home is not judged.

@@ -1562,8 +1562,10 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
     ``min_segment`` (and at least 1 m) of track, the scale at which the scenario states them,
     so that sample-to-sample jitter is not mistaken for a turn: the climb of the chord across
     each window, and the heading change between each window's chord and the next one's
-    (ignored where a chord is less than 10 % horizontal, as when hovering or climbing
-    vertically, where a heading means nothing; such a window is a climb violation anyway).
+    (ignored where a chord is less than 10 % horizontal, as when climbing vertically, where
+    a heading means nothing; such a window is a climb violation anyway). A window whose chord
+    is under half its length is not judged at all: the track went nowhere over it (a hover's
+    GPS jitter, a loiter), and its angles are noise.
     Segment length is not a property of a track and is not checked. Violations of one kind
     that run over consecutive samples are reported once, at their worst point. The steepest
     window and the largest turn are reported whether or not they break a limit
@@ -1662,6 +1664,9 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
     s = np.concatenate([[0.0], np.cumsum(seg_len)])
     j = np.searchsorted(s, s + window, side="left")
     valid = j < len(s)
+    # a window whose chord is under half its length went nowhere (a hover's GPS jitter, a loiter): its
+    # angles are noise, not a climb or a turn
+    valid[valid] = np.linalg.norm(P[j[valid]] - P[np.flatnonzero(valid)], axis=1) >= 0.5 * window
     i_idx = np.flatnonzero(valid)
     jj = j[i_idx]
     chord = P[jj] - P[i_idx]
@@ -1685,7 +1690,7 @@ def check_track(scenario, points, times=None, *, world: KernelWorld | None = Non
                              f"{math.degrees(lim.max_climb):g} deg limit", time_at(i0)))
     # turn: the chord over [i, j(i)] against the chord over [j(i), j(j(i))]
     has_next = valid.copy()
-    has_next[valid] = j[j[valid]] < len(s) if valid.any() else False
+    has_next[valid] = valid[j[valid]] if valid.any() else False  # the next window exists and went somewhere
     a_idx = np.flatnonzero(has_next)
     if a_idx.size:
         mid_idx = j[a_idx]

@@ -641,3 +641,32 @@ def test_a_waypoint_on_the_map_s_corner_exports_and_reads_back_on_the_map(tmp_pa
     back = load_subject(out, site).points
     assert site.terrain.contains(back[:, 0], back[:, 1]).all()
     np.testing.assert_allclose(back[-1, :2], corner[:2], atol=0.02)
+
+
+def test_a_flown_log_is_judged_without_its_take_off_and_landing_and_its_gaps_are_noted(tmp_path):
+    from flightcheck.subject import mission_subject
+    from planner import Scenario
+
+    sc = Scenario.load("paper-case1")
+    x0, y0 = 300.0, 500.0
+    g = float(sc.terrain.height_at(x0, y0))
+    rows = [(0.1 * k, x0, y0, g + 0.5 * k) for k in range(120)]  # straight up to 60 m above the pad
+    top = rows[-1][3]
+    rows += [(12.0 + 0.1 * k, x0 + 1.0 * (k + 1), y0, top) for k in range(300)]  # 300 m east
+    rows += [(132.0 + 0.1 * k, x0 + 300.0 + 1.0 * (k + 1), y0, top) for k in range(100)]  # after a 90 s gap
+    g1 = float(sc.terrain.height_at(x0 + 400.0, y0))
+    rows += [(145.0 + 0.1 * k, x0 + 400.0, y0, top - (top - g1) * (k + 1) / 60) for k in range(60)]  # down
+    path = tmp_path / "log.csv"
+    path.write_text("t,x,y,z\n" + "".join(f"{t!r},{x!r},{y!r},{z!r}\n" for t, x, y, z in rows))
+    subject = mission_subject(path, ".csv", sc)
+    notes = " | ".join(subject.notes)
+    # the last 20 m of the climb-out and the first of the approach count as take-off and landing
+    assert "the take-off (the first 13.9 s, within 20 m of where the log starts) is not part of the checked track" in notes
+    assert "the landing (the last 11.0 s, within 20 m of where the log ends)" in notes
+    assert "the log has 1 gap(s) without a position, the longest 90.1 s from t = 41.9 s" in notes
+    # what is judged starts where the log leaves the pad's surroundings, at its top
+    assert subject.points[0].tolist() == [x0 + 20.0, y0, top] and subject.times[0] == pytest.approx(13.9)
+    from planner.constraints import check_track
+
+    report = check_track(sc, subject.points, subject.times)
+    assert not [v for v in report.violations if v.constraint in ("max_climb", "clearance")], report.summary()

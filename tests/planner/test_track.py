@@ -152,3 +152,15 @@ def test_a_reversal_of_a_track_is_placed_where_it_turns_not_a_window_before():
     (v,) = [v for v in r.violations if v.constraint == "max_turn"]
     # the windows either side of the turning point all measure 180 deg: the middle of them is the turn itself
     assert v.position == (600.0, 500.0, 50.0) and r.max_turn_position == (600.0, 500.0, 50.0)
+
+
+def test_a_hover_s_gps_jitter_is_no_climb_and_no_turn_but_a_real_climb_still_is():
+    sc = make_world()  # min_segment 20 m: windows of 20 m of track
+    rng = np.random.default_rng(3)
+    n = 2000
+    hover = np.array([500.0, 500.0, 80.0]) + rng.normal(0.0, [0.3, 0.3, 0.4], size=(n, 3))  # 1000 m of jitter
+    report = check_track(sc, hover, np.arange(n) * 0.1)
+    assert not {"max_climb", "max_turn"} & set(names(report)), report.summary()
+    # the same jitter on a steep climb: the chord goes somewhere, and its angle is judged
+    climb = hover + np.column_stack([np.zeros(n), np.linspace(0.0, 300.0, n), np.linspace(0.0, 600.0, n)])
+    assert "max_climb" in names(check_track(sc, climb, np.arange(n) * 0.1))

@@ -3,6 +3,7 @@ verify_subject() judges what a user brings (a mission, plan, trajectory or flown
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from dataclasses import dataclass, field, replace
@@ -414,7 +415,10 @@ def verdict_document(scenario, result: CheckResult) -> dict:
         "gust_seed": None if seeds is None else seed_doc(seeds.gusts),
         "wind": None if result.wind is None else list(result.wind),
         "turbulence": result.turbulence,
+        # the envelope as flightcheck holds it (angles in rad), and its angles in degrees as its file gives them
         "aircraft": None if env is None else {**dataclasses.asdict(env),
+                                              "max_tilt_deg": math.degrees(env.max_tilt),
+                                              "max_yaw_rate_deg": math.degrees(env.max_yaw_rate),
                                               "cruise_speed": result.limits.cruise_speed},
         **result.verdict.to_dict(),
         "stages": {name: v.to_dict() for name, v in result.stage_verdicts.items()},

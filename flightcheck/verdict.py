@@ -269,7 +269,8 @@ class EnvelopeCheck:
     energy_needed_wh : float
         Energy flown plus the landing reserve, Wh.
     violations : tuple of Violation
-        ``speed``, ``tilt``, ``saturation`` and ``energy``, each at most once, worst first.
+        ``speed``, ``tilt``, ``climb_rate``, ``descent_rate``, ``saturation`` and ``energy``, each at
+        most once.
     """
 
     speed: np.ndarray
@@ -286,10 +287,11 @@ SATURATED_COMMAND = 0.999
 
 
 def envelope_check(flight: Flight, env) -> EnvelopeCheck:
-    """Judge ``flight`` against the aircraft envelope ``env``: speed, tilt, motor saturation, energy.
+    """Judge ``flight`` against the aircraft envelope ``env``: speed, tilt, climb and descent rates, motor saturation, energy.
 
     Every threshold is a field of the envelope (``aircraft/envelopes/NAME.toml``):
-    ``max_speed``, ``max_tilt``, ``max_saturation_s`` (the longest unbroken time any motor may
+    ``max_speed``, ``max_tilt``, ``max_climb_rate``, ``max_descent_rate`` (m/s, of the flown
+    vertical speed), ``max_saturation_s`` (the longest unbroken time any motor may
     stay at full throttle), ``battery_wh`` and ``battery_reserve`` (the energy flown plus
     ``battery_reserve × battery_wh`` must not exceed ``battery_wh``).
     """
@@ -314,6 +316,15 @@ def envelope_check(flight: Flight, env) -> EnvelopeCheck:
                              f"tilted {math.degrees(tilt[i]):.1f} deg at t = {t[i]:.1f} s at {format_point(p[i])}, "
                              f"{format_amount(over)} deg beyond the envelope's {math.degrees(env.max_tilt):g} deg"
                              f"{_spells(tilt > env.max_tilt, t, np.degrees(tilt), 'deg')}", float(t[i])))
+    vz = flight.v[:, 2]
+    for kind, rate, limit, word in (("climb_rate", vz, env.max_climb_rate, "climbed"),
+                                    ("descent_rate", -vz, env.max_descent_rate, "descended")):
+        i = int(np.argmax(rate))
+        if rate[i] > limit:  # the follower's own cap passes the envelope's by its margin, not more
+            out.append(Violation(kind, float(rate[i] - limit), "m/s", i, _at(p, i),
+                                 f"{word} at {rate[i]:.1f} m/s at t = {t[i]:.1f} s at {format_point(p[i])}, "
+                                 f"{format_amount(rate[i] - limit)} m/s beyond the envelope's {limit:g} m/s"
+                                 f"{_spells(rate > limit, t, rate, 'm/s')}", float(t[i])))
     if longest > env.max_saturation_s:
         out.append(Violation("saturation", longest - env.max_saturation_s, "s", start, _at(p, start),
                              f"a motor stayed at full throttle for {longest:.1f} s from t = {t[start]:.1f} s at "
@@ -409,6 +420,10 @@ def flight_limits_table(scenario, flight: Flight, report: CheckReport, envelope:
     i = int(np.argmax(envelope.speed))
     rows.append(Limit("speed", env.max_speed, float(envelope.speed[i]), env.max_speed - float(envelope.speed[i]),
                       "m/s", when(i), at(i)))
+    vz = flight.v[:, 2]
+    for kind, rate, limit in (("climb_rate", vz, env.max_climb_rate), ("descent_rate", -vz, env.max_descent_rate)):
+        i = int(np.argmax(rate))
+        rows.append(Limit(kind, limit, float(rate[i]), limit - float(rate[i]), "m/s", when(i), at(i)))
     i = int(np.argmax(envelope.tilt))
     rows.append(Limit("tilt", _limit_degrees(env.max_tilt), math.degrees(envelope.tilt[i]),
                       _limit_degrees(env.max_tilt) - math.degrees(envelope.tilt[i]), "deg", when(i), at(i)))

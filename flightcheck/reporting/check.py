@@ -40,6 +40,7 @@ _MEASURES = {"clearance": "height above the terrain", "threat": "distance outsid
              "zone": "distance outside the zone, past its boundary or its band",
              "ceiling": "altitude above the datum", "max_climb": "climb angle over any min_segment window",
              "max_turn": "turn angle over any min_segment window", "speed": "ground speed (3-D)",
+             "climb_rate": "vertical speed up", "descent_rate": "vertical speed down",
              "tilt": "thrust axis from vertical", "saturation": "longest run of a motor at full throttle",
              "energy": "energy flown + landing reserve", "goal": "distance from the goal at the end"}
 

@@ -90,7 +90,7 @@ def test_the_limits_table_names_every_constraint():
     verdict = verify(sc, logged(t, p, v))
     names = [r.constraint for r in verdict.limits]
     assert names == ["clearance", "threat T0", "threat T1", "threat T2", "threat T3", "ceiling", "max_climb",
-                     "max_turn", "speed", "tilt", "saturation", "energy", "goal"]
+                     "max_turn", "speed", "climb_rate", "descent_rate", "tilt", "saturation", "energy", "goal"]
     rows = {r.constraint: r for r in verdict.limits}
     # one number for one margin: the table's closest threat is the metrics' exact one
     assert min(rows[f"threat T{k}"].worst for k in range(4)) == verdict.metrics["min_threat_margin_m"]
@@ -200,3 +200,21 @@ def test_a_zone_grazed_between_two_samples_has_its_row_inside_as_its_violation_s
     assert row.margin < 0.0 and row.margin == pytest.approx(-0.05 / np.sqrt(2.0), abs=0.003)
     assert row.position[0] == pytest.approx(corner_x, abs=0.01)
     assert f"closest t = {0.5 * (t[gap] + t[gap + 1]):.1f} s at (" in row.where
+
+
+def test_a_flight_that_climbs_or_descends_faster_than_the_envelope_is_infeasible_naming_the_rate():
+    sc = Scenario.load("paper-case1")
+    env = FlightLimits.of(sc).aircraft
+    n = 200
+    t = np.arange(n) * 0.1
+    vz = np.where(t < 10.0, env.max_climb_rate + 1.0, -(env.max_descent_rate + 2.0))
+    p = np.column_stack([np.linspace(sc.start[0], sc.goal[0], n), np.linspace(sc.start[1], sc.goal[1], n),
+                         150.0 + np.cumsum(vz) * 0.1])
+    v = np.column_stack([np.zeros(n), np.zeros(n), vz])
+    verdict = verify(sc.with_(limits=dataclasses.replace(sc.limits, ceiling=400.0)), logged(t, p, v))
+    by_kind = {x.constraint: x for x in verdict.violations}
+    assert by_kind["climb_rate"].amount == pytest.approx(1.0)
+    assert by_kind["climb_rate"].message.startswith(f"climbed at {env.max_climb_rate + 1.0:.1f} m/s at t = 0.0 s")
+    assert by_kind["descent_rate"].amount == pytest.approx(2.0)
+    rows = {r.constraint: r for r in verdict.limits}
+    assert rows["descent_rate"].limit == env.max_descent_rate and rows["descent_rate"].margin == pytest.approx(-2.0)

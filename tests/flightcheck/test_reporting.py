@@ -327,8 +327,8 @@ def test_the_report_of_a_real_check_has_its_banner_limits_and_figures(tmp_path):
     assert_complete_check_page(page, result)
     # the limits table has a row for every constraint of a flight, each threat by name
     names = {row.constraint for row in result.verdict.limits}
-    assert names == {"clearance", "ceiling", "max_climb", "max_turn", "speed", "tilt", "saturation", "energy",
-                     "goal"} | {f"threat T{k}" for k in range(len(sc.threats))}
+    assert names == {"clearance", "ceiling", "max_climb", "max_turn", "speed", "climb_rate", "descent_rate", "tilt",
+                     "saturation", "energy", "goal"} | {f"threat T{k}" for k in range(len(sc.threats))}
     assert json.loads(files["verdict"].read_text())["limits"] == result.verdict.to_dict()["limits"]
     # a later run cut short while its report is drawn leaves no verdict, not this run's beside its files
     import flightcheck.reporting.check as report_module

@@ -162,6 +162,8 @@ def test_a_mission_is_judged_at_its_own_speed_and_written_back_with_it(tmp_path,
     assert "judged at the mission's own speed, 4 m/s (DO_CHANGE_SPEED), not [flight].cruise_speed" in out
     verdict = json.loads((tmp_path / "out" / "verdict.json").read_text())
     assert verdict["aircraft"]["cruise_speed"] == 4.0
+    # the envelope's angles as its file gives them, in degrees, beside the radians it is held in
+    assert verdict["aircraft"]["max_tilt_deg"] == pytest.approx(35.0) and verdict["aircraft"]["max_yaw_rate_deg"] > 0
     back = json.loads((tmp_path / "out" / "mission.plan").read_text())["mission"]["items"]
     assert [it["params"][1] for it in back if it["command"] == 178] == [4.0]
 

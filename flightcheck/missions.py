@@ -1483,6 +1483,13 @@ TRACK_TOPICS = ("vehicle_global_position", "vehicle_gps_position", "sensor_gps")
 _ULOG_MAGIC = b"ULog\x01\x12\x35"
 
 
+def is_ulog(path: Path) -> bool:
+    """Whether the file begins as a PX4 ULog does, whatever its name."""
+    from planner.files import read_head
+
+    return read_head(path, len(_ULOG_MAGIC), "track file") == _ULOG_MAGIC
+
+
 def read_track(path: str | os.PathLike, frame) -> tuple[np.ndarray, np.ndarray]:
     """A flown track: ``(t (k,) s, points (k, 3) m)``, ``x, y`` in ``frame`` and ``z`` AMSL.
 
@@ -1504,8 +1511,7 @@ def read_track(path: str | os.PathLike, frame) -> tuple[np.ndarray, np.ndarray]:
         for), a missing column, a bad number.
     """
     path = Path(path)
-    magic = read_head(path, len(_ULOG_MAGIC), "track file")
-    if magic == _ULOG_MAGIC or path.suffix.lower() == ".ulg":
+    if path.suffix.lower() == ".ulg" or is_ulog(path):
         return _read_ulog(path, frame)
     return _read_track_csv(path, frame)
 

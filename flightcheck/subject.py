@@ -132,7 +132,11 @@ def _read_subject(path: Path, scenario) -> Subject:
     if not path.is_file():
         raise InputError(f"{path}: subject file not found; expected a mission (.plan, .waypoints, .geojson), a "
                          f"plan.json, a trajectory or flight CSV, or a PX4 .ulg log")
+    from flightcheck.missions import is_ulog
+
     suffix = path.suffix.lower()
+    if suffix != ".ulg" and is_ulog(path):  # a log copied off the vehicle under another name
+        suffix = ".ulg"
     if suffix in (".plan", ".waypoints", ".geojson", ".ulg"):
         return mission_subject(path, suffix, scenario)
     if suffix == ".json":

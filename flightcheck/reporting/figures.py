@@ -101,6 +101,10 @@ def data_uri(png: bytes) -> str:
     return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
 
 
+#: A height range below this (m) is a flat map: nothing is shaded or contoured.
+FLAT_BELOW = 1e-6
+
+
 def terrain_map(ax, terrain, *, max_cells: int = 400, lines: int = 10, fontsize=None, vert_exag: float = 3.0,
                 window=None):
     """The terrain seen from above, hill-shaded and coloured by height, with thin contours, on equal axes.
@@ -131,7 +135,11 @@ def terrain_map(ax, terrain, *, max_cells: int = 400, lines: int = 10, fontsize=
     step = max(1, int(max(z.shape) / max_cells))
     x, y, z = xs[::step], ys[::step], z[::step, ::step]
     lo, hi = float(z.min()), float(z.max())
-    norm = Normalize(lo, hi if hi > lo else lo + 1.0)
+    # a flat DEM resampled from another CRS keeps about 1e-13 m of rounding: no relief to shade or contour
+    relief = hi - lo > FLAT_BELOW
+    if not relief:
+        z = np.full_like(z, lo)
+    norm = Normalize(lo, hi if relief else lo + 1.0)
     cell = terrain.cell_size * step
     # LightSource reads row 0 as the top of an image: shade the grid north-up so the light
     # comes from the north-west, the convention maps are read with
@@ -139,7 +147,7 @@ def terrain_map(ax, terrain, *, max_cells: int = 400, lines: int = 10, fontsize=
                                                   dx=cell, dy=cell, blend_mode="soft")
     ax.imshow(rgb, extent=(x[0] - cell / 2, x[-1] + cell / 2, y[0] - cell / 2, y[-1] + cell / 2),
               origin="upper", interpolation="bilinear")
-    if hi > lo:
+    if relief:
         ax.contour(x, y, z, levels=lines, colors="k", linewidths=0.3, alpha=0.35)
     ax.set_aspect("equal")
     ax.ticklabel_format(useOffset=False, style="plain")  # UTM metres read as they are, not as 4.05e6 + ...

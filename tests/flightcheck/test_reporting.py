@@ -509,3 +509,16 @@ def test_a_bar_that_has_no_value_is_marked_where_it_would_stand():
     ax = fig.axes[0]
     (mark,) = [t for t in ax.texts if t.get_text() == "none"]
     assert mark.xy[0] == pytest.approx(0.2) and ax.get_xlim() == (-0.5, 1.5)
+
+
+def test_a_flat_dem_s_rounding_is_not_drawn_as_relief():
+    import matplotlib.pyplot as plt
+
+    from planner.terrain import Terrain
+
+    flat = Terrain(467.5 + 1e-13 * np.random.default_rng(0).standard_normal((50, 50)), (0.0, 0.0), 10.0, "flat.npy")
+    fig, ax = plt.subplots()
+    image = figures.terrain_map(ax, flat)
+    assert not ax.collections  # no contours
+    assert image.norm.vmax - image.norm.vmin == pytest.approx(1.0)  # one colour, not 1e-13 m stretched over the bar
+    plt.close(fig)

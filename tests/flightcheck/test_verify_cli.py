@@ -672,3 +672,17 @@ def test_a_flown_log_is_judged_without_its_take_off_and_landing_and_its_gaps_are
 
     report = check_track(sc, subject.points, subject.times)
     assert not [v for v in report.violations if v.constraint in ("max_climb", "clearance")], report.summary()
+
+
+@pytest.mark.parametrize("name", ["log.csv", "log.bin", "LOG"])
+def test_a_ulog_under_another_name_is_read_as_a_ulog(tmp_path, site, name):
+    from flightcheck.subject import load_subject
+    from tests.flightcheck.test_missions import GPS_INT_FIELDS, ulog_bytes
+
+    track = [(36.5320 + 0.0004 * k, -84.1900 + 0.0006 * k, 700.0) for k in range(30)]
+    rows = [(1_000_000 + 200_000 * k, round(lat * 1e7), round(lon * 1e7), round(alt * 1e3), 3)
+            for k, (lat, lon, alt) in enumerate(track)]
+    path = tmp_path / name
+    path.write_bytes(ulog_bytes({"vehicle_gps_position": (GPS_INT_FIELDS, rows)}))
+    subject = load_subject(path, site)
+    assert subject.kind == "track" and subject.description.startswith("PX4 log, 30 samples")

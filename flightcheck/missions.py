@@ -70,7 +70,7 @@ import numpy as np
 from flightcheck.trajectory import MAX_CLOCK
 from planner.errors import InputError
 from planner.files import atomic_write_text, parse_json, read_head, read_text
-from planner.geo import require_lonlat_geojson
+from planner.geo import geod, require_lonlat_geojson
 from planner.scenario import MAX_MAGNITUDE
 from planner.threats import Threat
 from planner.zones import Zone
@@ -648,9 +648,10 @@ def read_qgc_plan(path: str | os.PathLike, frame, terrain, extent=None) -> Missi
         items.append(_Item(where, command, mav_frame, values))
         # QGroundControl shows its Altitude (or AMSLAltAboveTerrain) and uploads params[6]: a file edited by hand
         # can make them differ, and then the vehicle flies params[6], as flightcheck judges it
-        shown = raw.get("AMSLAltAboveTerrain") if raw.get("AltitudeMode") == 3 else raw.get("Altitude")
+        shown_key = "AMSLAltAboveTerrain" if raw.get("AltitudeMode") == 3 else "Altitude"
+        shown = raw.get(shown_key)
         if _is_number(shown) and math.isfinite(values[6]) and abs(shown - values[6]) > _ALTITUDE_AGREES:
-            disagree.append(f"{where} (Altitude {shown:g} m, params[6] {values[6]:g} m)")
+            disagree.append(f"{where} ({shown_key} {shown:g} m, params[6] {values[6]:g} m)")
 
     pts, lla, frs, cmds, whs, end, notes, speed = _fly(items, home, frame, terrain, src, no_home)
     zones, circles, inclusion = _read_fence(doc.get("geoFence"), src, frame, terrain, extent, home, no_home)
@@ -658,7 +659,7 @@ def read_qgc_plan(path: str | os.PathLike, frame, terrain, extent=None) -> Missi
         notes = (*notes, f"{len(disagree)} item(s) show another altitude than they fly, first {disagree[0]}: the "
                          f"vehicle flies params[6], which is judged; QGroundControl shows the other until the item "
                          f"is edited")
-    rally = _read_rally_points(doc.get("rallyPoints"), src)
+    rally = _read_rally_points(doc.get("rallyPoints"), src, frame)
     if rally:
         notes = (*notes, f"rallyPoints holds {len(rally)} point{'s' if len(rally) > 1 else ''}, written back with the "
                          f"mission but not judged: a return to launch (the mission's or a failsafe's) may fly to one "
@@ -667,8 +668,12 @@ def read_qgc_plan(path: str | os.PathLike, frame, terrain, extent=None) -> Missi
                    speeds[0], speeds[1], notes, speed, rally)
 
 
-def _read_rally_points(rally, src) -> tuple[tuple[float, float, float], ...]:
-    """The ``[latitude, longitude, altitude]`` of each point of a ``rallyPoints`` object (absent: none)."""
+def _read_rally_points(rally, src, frame) -> tuple[tuple[float, float, float], ...]:
+    """The ``[latitude, longitude, altitude]`` of each point of a ``rallyPoints`` object (absent: none).
+
+    Each must be a place the frame can hold, as the mission's points must: it goes back to the
+    ground station with them.
+    """
     if rally is None:
         return ()
     if not isinstance(rally, dict):
@@ -677,9 +682,7 @@ def _read_rally_points(rally, src) -> tuple[tuple[float, float, float], ...]:
     out = []
     for i, v in enumerate(points):
         lat, lon, alt = _latlon_pair(v, src, f"rallyPoints.points[{i}]", 3)
-        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
-            raise InputError(f"{src}: rallyPoints.points[{i}]: latitude {lat:g}, longitude {lon:g} are not degrees of "
-                             f"a place on Earth")
+        frame.point_xy(lat, lon, f"{src}: rallyPoints.points[{i}]")
         out.append((lat, lon, alt))
     return tuple(out)
 
@@ -764,16 +767,10 @@ def _read_fence(fence, src, frame, terrain, extent, home, no_home):
     return tuple(zones), tuple(circles), tuple(inclusion)
 
 
-def _geod():
-    from pyproj import Geod
-
-    return Geod(ellps="WGS84")
-
-
 def _circle_ring(frame, lat: float, lon: float, radius: float, n: int) -> np.ndarray:
     """``n`` points at ``radius`` m (on the ellipsoid) around ``(lat, lon)``, projected: shape (n, 2)."""
     az = np.arange(n) * (360.0 / n)
-    lons, lats, _ = _geod().fwd(np.full(n, lon), np.full(n, lat), az, np.full(n, float(radius)))
+    lons, lats, _ = geod().fwd(np.full(n, lon), np.full(n, lat), az, np.full(n, float(radius)))
     x, y = frame.to_xy(np.asarray(lats), np.asarray(lons))
     return np.column_stack([x, y])
 
@@ -1261,7 +1258,6 @@ def _write_fence(frame, zones, circles, inclusion, src) -> dict:
             raise InputError(f"{src}: inclusion zone {z.name!r} has {len(z.rings) - 1} holes; expected the map "
                              f"rectangle with the allowed area as its one hole")
         add_polygon(z.rings[1], True)
-    geod = _geod()
     for t in circles:
         cx, cy = float(t.center[0]), float(t.center[1])
         la, lo = frame.to_latlon(cx, cy)
@@ -1269,7 +1265,7 @@ def _write_fence(frame, zones, circles, inclusion, src) -> dict:
         n = INCLUSION_CIRCLE_VERTICES
         a = np.arange(n) * (2 * math.pi / n)
         pla, plo = frame.to_latlon(cx + t.radius * np.cos(a), cy + t.radius * np.sin(a))
-        _, _, dist = geod.inv(np.full(n, lo), np.full(n, la), np.asarray(plo), np.asarray(pla))
+        _, _, dist = geod().inv(np.full(n, lo), np.full(n, la), np.asarray(plo), np.asarray(pla))
         radius = float(np.max(dist))
         if not (math.isfinite(la) and math.isfinite(lo) and math.isfinite(radius)):
             raise InputError(f"{src}: circle {t.describe()} cannot be converted to latitude/longitude")

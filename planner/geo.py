@@ -141,10 +141,8 @@ class Frame:
         source : str
             ``"file: key"`` of the vertices; the message adds ``point i`` when there are several.
         """
-        from pyproj import Geod
-
         lat, lon = np.atleast_1d(np.asarray(lat, dtype=float)), np.atleast_1d(np.asarray(lon, dtype=float))
-        _, _, span = Geod(ellps="WGS84").inv(np.full(lat.shape, lon[0]), np.full(lat.shape, lat[0]), lon, lat)
+        _, _, span = geod().inv(np.full(lat.shape, lon[0]), np.full(lat.shape, lat[0]), lon, lat)
         def key(i):
             return f"{source} point {i} (lat {lat[i]:g}, lon {lon[i]:g})" if lat.size > 1 else \
                 f"{source} (lat {lat[i]:g}, lon {lon[i]:g})"
@@ -173,10 +171,8 @@ class Frame:
 
     def _stretch(self, lat: np.ndarray, lon: np.ndarray) -> np.ndarray | None:
         """The frame's scale factor minus 1 at each point, the larger of its two directions; None where PROJ has no factors."""
-        from pyproj import Proj
-
         try:
-            f = Proj(self.crs).get_factors(np.asarray(lon, dtype=float), np.asarray(lat, dtype=float))
+            f = _proj(self.crs).get_factors(np.asarray(lon, dtype=float), np.asarray(lat, dtype=float))
         except Exception:  # noqa: BLE001 - a CRS PROJ cannot give factors for is judged by the others' checks
             return None
         m = np.atleast_1d(np.asarray(f.meridional_scale, dtype=float)) - 1.0
@@ -191,6 +187,21 @@ class Frame:
         if not (math.isfinite(float(x)) and math.isfinite(float(y))):
             raise InputError(f"{source}: ({lat:g}, {lon:g}) cannot be projected into {self.name or self.crs}")
         return float(x), float(y)
+
+
+@lru_cache(maxsize=1)
+def geod():
+    """The WGS 84 ellipsoid's geodesics (pyproj), for distances and circles in metres on the ground."""
+    from pyproj import Geod
+
+    return Geod(ellps="WGS84")
+
+
+@lru_cache(maxsize=32)
+def _proj(crs: str):
+    from pyproj import Proj
+
+    return Proj(crs)
 
 
 @lru_cache(maxsize=32)

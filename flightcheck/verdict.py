@@ -320,7 +320,7 @@ def envelope_check(flight: Flight, env) -> EnvelopeCheck:
     for kind, rate, limit, word in (("climb_rate", vz, env.max_climb_rate, "climbed"),
                                     ("descent_rate", -vz, env.max_descent_rate, "descended")):
         i = int(np.argmax(rate))
-        if rate[i] > limit:  # the follower's own cap passes the envelope's by its margin, not more
+        if rate[i] > limit:  # the follower caps its set-point, but its feed-forward and catch-up terms pass the cap
             out.append(Violation(kind, float(rate[i] - limit), "m/s", i, _at(p, i),
                                  f"{word} at {rate[i]:.1f} m/s at t = {t[i]:.1f} s at {format_point(p[i])}, "
                                  f"{format_amount(rate[i] - limit)} m/s beyond the envelope's {limit:g} m/s"
